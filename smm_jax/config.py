@@ -1,0 +1,342 @@
+"""Configuration: frozen dataclasses, per-env defaults, dotted overrides and validation.
+
+Numbers a sweep may vary (learning rates, coefficients, reward scale) are pytree leaves, so
+``jax.vmap`` can sweep them like seeds (see ``stack``); sizes and switches are static fields.
+Every field is reachable by a dotted key, e.g. ``override(cfg, {"smm.num_skills": 8})``, which is
+also what the CLI's ``--set smm.num_skills=8`` does.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from typing import Any, Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import yaml
+from flax import struct
+
+METHODS = ("smm", "sac")
+DENSITIES = ("histogram", "vae")
+HISTORY_SAMPLING = ("uniform", "exponential", "last")
+
+
+class ConfigError(ValueError):
+    """A bad config value; the message names the field and the allowed values."""
+
+
+def static(default):
+    return struct.field(pytree_node=False, default=default)
+
+
+@struct.dataclass
+class EnvConfig:
+    name: str = static("point_star")
+    options: tuple = static(())          # (("num_halls", 3), ...): keyword options of envs.make(name)
+
+    def kwargs(self) -> dict:
+        return dict(self.options)
+
+
+@struct.dataclass
+class SACConfig:
+    learning_rate: float = 3e-4
+    discount: float = 0.99
+    tau: float = 0.005
+    init_alpha: float = 1.0
+    alpha_learning_rate: float = 3e-4
+    hidden: tuple = static((300, 300))
+    action_entropy: bool = static(True)   # False: no entropy term at all (Fig. 6a ablation)
+    learn_alpha: bool = static(True)      # False: alpha fixed at init_alpha
+    target_entropy: float | None = static(None)   # None: -action_size
+
+
+@struct.dataclass
+class SMMConfig:
+    num_skills: int = static(4)                      # K, the number of mixture components z
+    state_entropy_coeff: float = 1.0                 # c_state, on -log q(s|z)
+    latent_conditional_entropy_coeff: float = 1.0    # c_lc, on log d(z|s)
+    latent_entropy_coeff: float = 1.0                # c_latent, on -log p(z)
+    rl_coeff: float = 1.0                            # c_rl, on log p*(s) = reward_scale * r_env
+    reward_scale: float = 10.0
+    released_code_sign: bool = static(False)         # True: +(-log d(z|s)) as the released code did
+    disc_learning_rate: float = 1e-3
+    disc_hidden: tuple = static((300, 300))
+    disc_axes: tuple | None = static(None)           # observation axes d(z|s) sees; None: density axes
+    history_size: int = static(10)                   # H policy snapshots kept (0: none)
+    history_every_epochs: int = static(1)            # a snapshot every M epochs
+    history_prob: float = static(0.0)                # chance an episode acts with a snapshot
+    history_sampling: str = static("uniform")        # uniform | exponential | last
+
+
+@struct.dataclass
+class DensityConfig:
+    kind: str = static("histogram")                  # histogram | vae
+    axes: tuple | None = static(None)                # observation axes q(s|z) sees; None: env's
+    bin_width: float = static(0.5)                   # histogram bins (also the visitation grid)
+    count_floor: float = 1.0                         # unseen bins count as this many visits
+    vae_hidden: int = static(150)
+    vae_code: int = static(128)
+    vae_beta: float = 0.5
+    vae_learning_rate: float = 1e-2
+
+
+@struct.dataclass
+class TrainConfig:
+    total_env_steps: int = static(100_000)
+    num_envs: int = static(8)
+    steps_per_epoch: int = static(1000)              # env steps (all envs together) per epoch
+    batch_size: int = static(128)
+    updates_per_step: int = static(1)                # gradient updates per step of all envs
+    buffer_capacity: int = static(1_000_000)
+    learning_starts: int = static(1000)              # env steps of uniform random actions first
+    seed: int = static(0)
+
+
+@struct.dataclass
+class Config:
+    method: str = static("smm")
+    env: EnvConfig = EnvConfig()
+    sac: SACConfig = SACConfig()
+    smm: SMMConfig = SMMConfig()
+    density: DensityConfig = DensityConfig()
+    train: TrainConfig = TrainConfig()
+
+    @property
+    def num_epochs(self) -> int:
+        return self.train.total_env_steps // self.train.steps_per_epoch
+
+    @property
+    def steps_per_epoch_per_env(self) -> int:
+        return self.train.steps_per_epoch // self.train.num_envs
+
+
+# Per-env defaults (the paper's App. D where it gives them).
+ENV_DEFAULTS: dict[str, dict[str, Any]] = {
+    "point_star": {"smm.reward_scale": 10.0, "density.bin_width": 0.5},
+    "ant_star": {"smm.reward_scale": 25.0, "density.bin_width": 0.5, "train.steps_per_epoch": 5000,
+                 "train.total_env_steps": 500_000},
+    "two_state": {"smm.num_skills": 1, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
+                  "train.total_env_steps": 20_000, "train.updates_per_step": 8, "sac.hidden": (64, 64),
+                  "smm.disc_hidden": (64, 64)},
+    "bandit": {"smm.num_skills": 2, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
+               "train.total_env_steps": 10_000, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)},
+}
+
+# What each method means on the shared trainer.
+METHOD_DEFAULTS: dict[str, dict[str, Any]] = {
+    "smm": {},
+    "sac": {"smm.num_skills": 1, "smm.state_entropy_coeff": 0.0,
+            "smm.latent_conditional_entropy_coeff": 0.0, "smm.latent_entropy_coeff": 0.0},
+}
+
+
+def default_config(env: str = "point_star", method: str = "smm") -> Config:
+    """The default config for ``env`` trained with ``method`` (smm | sac)."""
+    import envs  # noqa: PLC0415 (kept local: config is imported by envs-free code too)
+
+    envs.env_class(env)  # unknown env -> EnvError listing the known ones
+    if method not in METHODS:
+        raise ConfigError(_choice("method", method, METHODS))
+    cfg = Config(method=method, env=EnvConfig(name=env))
+    cfg = override(cfg, ENV_DEFAULTS.get(env, {}), validate_now=False)
+    return override(cfg, METHOD_DEFAULTS[method])
+
+
+def _choice(field: str, value, allowed) -> str:
+    return f"{field} must be one of {', '.join(map(str, allowed))}; got {value!r}"
+
+
+def keys(cfg: Config) -> list[str]:
+    """All dotted keys of ``cfg`` (env options included)."""
+    out = ["method"]
+    for section in ("sac", "smm", "density", "train"):
+        out += [f"{section}.{f.name}" for f in dataclasses.fields(getattr(cfg, section))]
+    out += ["env.name"] + [f"env.{k}" for k in _env_options(cfg.env.name)]
+    return out
+
+
+def _env_options(name: str) -> dict:
+    import envs  # noqa: PLC0415
+
+    return envs.options(name)
+
+
+def _coerce(key: str, value, current):
+    """Turns a CLI string or a loaded value into the type the field holds, or raises ConfigError."""
+    if isinstance(value, str) and not isinstance(current, str):
+        try:
+            value = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{key}: cannot parse {value!r}: {e.problem}") from None
+    if isinstance(current, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} must be true or false; got {value!r}")
+        return value
+    if isinstance(current, int) and not isinstance(current, bool):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(f"{key} must be an integer; got {value!r}")
+        return value
+    if isinstance(current, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.ndarray, jax.Array)):
+            raise ConfigError(f"{key} must be a number; got {value!r}")
+        return float(value) if isinstance(value, (int, float)) else value
+    if isinstance(current, tuple) or (current is None and isinstance(value, (list, tuple))):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key} must be a list; got {value!r}")
+        return tuple(value)
+    if isinstance(current, str) and not isinstance(value, str):
+        raise ConfigError(f"{key} must be a string; got {value!r}")
+    return value
+
+
+def override(cfg: Config, updates: Mapping[str, Any], validate_now: bool = True) -> Config:
+    """Returns ``cfg`` with dotted-key ``updates`` applied; unknown keys name the nearest match."""
+    for key, value in updates.items():
+        if key == "method":
+            if value not in METHODS:
+                raise ConfigError(_choice("method", value, METHODS))
+            cfg = cfg.replace(method=value)
+            continue
+        if key == "env.name":
+            import envs  # noqa: PLC0415
+
+            envs.env_class(value)
+            cfg = cfg.replace(env=EnvConfig(name=value))
+            continue
+        known = keys(cfg)
+        if key not in known:
+            near = difflib.get_close_matches(key, known, n=1, cutoff=0.5)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ConfigError(f"unknown config key {key!r}{hint}")
+        section, field = key.split(".", 1)
+        if section == "env":
+            opts = cfg.env.kwargs()
+            default = _env_options(cfg.env.name)[field]
+            opts[field] = _coerce(key, value, opts.get(field, default))
+            cfg = cfg.replace(env=cfg.env.replace(options=tuple(sorted(opts.items()))))
+            continue
+        sub = getattr(cfg, section)
+        current = getattr(sub, field)
+        cfg = cfg.replace(**{section: sub.replace(**{field: _coerce(key, value, current)})})
+    if validate_now:
+        validate(cfg)
+    return cfg
+
+
+def to_dict(cfg: Config) -> dict[str, Any]:
+    """A flat {dotted key: plain value} view, for saving and for ``from_dict``."""
+    out: dict[str, Any] = {"method": cfg.method, "env.name": cfg.env.name}
+    out.update({f"env.{k}": v for k, v in cfg.env.options})
+    for section in ("sac", "smm", "density", "train"):
+        sub = getattr(cfg, section)
+        for f in dataclasses.fields(sub):
+            v = getattr(sub, f.name)
+            out[f"{section}.{f.name}"] = list(v) if isinstance(v, tuple) else _plain(v)
+    return out
+
+
+def _plain(v):
+    if isinstance(v, (jax.Array, np.ndarray)):
+        return np.asarray(v).tolist()
+    return v
+
+
+def from_dict(d: Mapping[str, Any]) -> Config:
+    """Inverse of ``to_dict``: defaults for d's env and method, then d's values."""
+    d = dict(d)
+    cfg = default_config(d.pop("env.name", "point_star"), d.pop("method", "smm"))
+    return override(cfg, d)
+
+
+def _concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def validate(cfg: Config) -> Config:
+    """Checks ranges and consistency; raises ConfigError naming the field and what is allowed."""
+    t, s, d, q = cfg.train, cfg.sac, cfg.smm, cfg.density
+
+    def need(ok, field, allowed):
+        if not ok:
+            raise ConfigError(f"{field} must be {allowed}")
+
+    need(cfg.method in METHODS, "method", "one of " + ", ".join(METHODS))
+    need(d.num_skills >= 1, "smm.num_skills", f"an integer >= 1 (got {d.num_skills})")
+    for name in ("total_env_steps", "num_envs", "steps_per_epoch", "batch_size", "updates_per_step",
+                 "buffer_capacity"):
+        v = getattr(t, name)
+        need(v >= 1, f"train.{name}", f"an integer >= 1 (got {v})")
+    need(t.learning_starts >= 0, "train.learning_starts", f"an integer >= 0 (got {t.learning_starts})")
+    need(t.steps_per_epoch % t.num_envs == 0, "train.steps_per_epoch",
+         f"a multiple of train.num_envs={t.num_envs} (got {t.steps_per_epoch})")
+    need(t.total_env_steps >= t.steps_per_epoch, "train.total_env_steps",
+         f">= train.steps_per_epoch={t.steps_per_epoch} (got {t.total_env_steps})")
+    need(t.batch_size <= t.buffer_capacity, "train.batch_size",
+         f"<= train.buffer_capacity={t.buffer_capacity} (got {t.batch_size})")
+    need(q.kind in DENSITIES, "density.kind", "one of " + ", ".join(DENSITIES))
+    need(q.bin_width > 0, "density.bin_width", f"> 0 (got {q.bin_width})")
+    need(d.history_size >= 0, "smm.history_size", f"an integer >= 0 (got {d.history_size})")
+    need(d.history_every_epochs >= 1, "smm.history_every_epochs", "an integer >= 1")
+    need(0.0 <= d.history_prob <= 1.0, "smm.history_prob", "in [0, 1]")
+    need(d.history_prob == 0.0 or d.history_size > 0, "smm.history_prob",
+         "0 when smm.history_size is 0")
+    need(d.history_sampling in HISTORY_SAMPLING, "smm.history_sampling",
+         "one of " + ", ".join(HISTORY_SAMPLING))
+    for name in ("hidden",):
+        need(len(s.hidden) >= 1 and all(int(h) >= 1 for h in s.hidden), f"sac.{name}", "a list of positive sizes")
+    need(len(d.disc_hidden) >= 1 and all(int(h) >= 1 for h in d.disc_hidden), "smm.disc_hidden",
+         "a list of positive sizes")
+    for section, names in (("sac", ("learning_rate", "alpha_learning_rate", "init_alpha")),
+                           ("smm", ("disc_learning_rate",)), ("density", ("vae_learning_rate",))):
+        for name in names:
+            v = getattr(getattr(cfg, section), name)
+            if _concrete(v):
+                need(bool(np.all(np.asarray(v) > 0)), f"{section}.{name}", f"> 0 (got {v})")
+    for name in ("discount", "tau"):
+        v = getattr(s, name)
+        if _concrete(v):
+            need(bool(np.all((np.asarray(v) >= 0) & (np.asarray(v) <= 1))), f"sac.{name}", f"in [0, 1] (got {v})")
+    opts = _env_options(cfg.env.name)
+    for k, _ in cfg.env.options:
+        need(k in opts, f"env.{k}", f"one of the options of {cfg.env.name}: {', '.join(opts)}")
+    return cfg
+
+
+def stack(cfg: Config, sweep: Mapping[str, Any]) -> Config:
+    """A config whose swept leaves carry a leading axis, for ``jax.vmap(lambda c, k: ...)``.
+
+    ``stack(cfg, {"sac.learning_rate": [1e-3, 3e-4]})``; every swept key must be a pytree leaf.
+    """
+    lengths = {len(v) for v in sweep.values()}
+    if len(lengths) != 1:
+        raise ConfigError(f"swept values must all have the same length; got {sorted(lengths)}")
+    n = lengths.pop()
+    static_keys = [k for k in sweep if not _is_leaf(cfg, k)]
+    if static_keys:
+        raise ConfigError(f"cannot sweep static field(s) {', '.join(static_keys)} with vmap; "
+                          "run one program per value instead")
+    out = jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float32), (n,)), cfg)
+    for key, values in sweep.items():
+        section, field = key.split(".", 1)
+        sub = getattr(out, section)
+        out = out.replace(**{section: sub.replace(**{field: jnp.asarray(values, jnp.float32)})})
+    return out
+
+
+def _is_leaf(cfg: Config, key: str) -> bool:
+    if "." not in key:
+        return False
+    section, field = key.split(".", 1)
+    sub = getattr(cfg, section, None)
+    if sub is None or section == "env":
+        return False
+    for f in dataclasses.fields(sub):
+        if f.name == field:
+            return f.metadata.get("pytree_node", True)
+    return False

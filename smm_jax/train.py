@@ -1,0 +1,287 @@
+"""``make_train(config, env) -> train(key) -> (TrainState, metrics)``: a whole SMM run as one scan.
+
+One *step* acts in all ``num_envs`` envs at once, stores the transitions, counts the new states in
+the visitation histogram and then does ``updates_per_step`` gradient updates, each: sample a batch
+-> VAE step (if q is the VAE) -> discriminator step -> pseudo-reward -> SAC step. An *epoch* is a
+``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. Before the first epoch, ``init``
+fills the buffer with ``learning_starts`` env steps of uniform random actions.
+
+The returned ``train`` also carries ``train.init(key)``, ``train.epoch(state)`` and
+``train.num_epochs``, so a caller can run epoch by epoch (progress, checkpoints) with one compiled
+``epoch``; the scan and that loop give the same numbers. ``jax.vmap(train)(keys)`` runs seeds as
+one program; ``jax.vmap(lambda c, k: make_train(c, env)(k))(config.stack(cfg, ...), keys)`` sweeps
+hyperparameters too.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from brax.envs.wrappers.training import EpisodeWrapper
+from flax import struct
+
+from smm_jax import config as config_lib
+from smm_jax import replay
+from smm_jax.density import histogram, vae
+from smm_jax.networks import MLP
+from smm_jax.rewards import smm_reward
+from smm_jax.sac import Batch, SACState, make_sac
+
+
+@struct.dataclass
+class TrainState:
+    env_state: Any           # batched brax State (EpisodeWrapper) of the num_envs envs
+    first_state: Any         # their reset states, swapped in when an episode ends
+    z: jax.Array             # (N,) skill of each env's episode
+    actor: jax.Array         # (N,) policy acting this episode: H = current, else a history slot
+    ep_return: jax.Array     # (N,) env return of the running episodes
+    sac: SACState
+    disc: Any                # d(z|s) params (None when K = 1)
+    disc_opt: Any
+    vae: Any                 # VAE density state (None for the histogram)
+    visits: histogram.Histogram   # per-skill counts of every collected state (= q for histogram)
+    buffer: replay.Buffer
+    history: Any             # (H, ...) stacked policy snapshots (None when H = 0)
+    history_count: jax.Array  # snapshots taken so far
+    env_steps: jax.Array
+    epoch: jax.Array
+    rng: jax.Array
+
+
+def make_env(cfg: config_lib.Config):
+    """The env ``cfg.env`` names, built with its options."""
+    import envs  # noqa: PLC0415
+
+    return envs.make(cfg.env.name, **cfg.env.kwargs())
+
+
+def grid_of(cfg: config_lib.Config, env) -> histogram.Grid:
+    """The visitation / histogram grid: cfg.density.axes (default env.density_axes) at bin_width."""
+    env_axes = tuple(env.density_axes)
+    axes = env_axes if cfg.density.axes is None else tuple(cfg.density.axes)
+    if not set(axes) <= set(env_axes):
+        raise config_lib.ConfigError(
+            f"density.axes must be a subset of {cfg.env.name}'s bounded axes {list(env_axes)}; got {list(axes)}")
+    bounds = [env.density_bounds[env_axes.index(a)] for a in axes]
+    return histogram.make_grid(axes, bounds, cfg.density.bin_width)
+
+
+def warmup_steps(cfg: config_lib.Config) -> int:
+    n = cfg.train.num_envs
+    return n * math.ceil(max(cfg.train.learning_starts, cfg.train.batch_size) / n)
+
+
+def num_epochs(cfg: config_lib.Config) -> int:
+    return (cfg.train.total_env_steps - warmup_steps(cfg)) // cfg.train.steps_per_epoch
+
+
+def _raw_key(key):
+    return jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
+
+
+def make_train(cfg: config_lib.Config, env=None):
+    """Builds the pure ``train(key)`` for ``cfg`` on ``env`` (default: the env cfg names)."""
+    if all(config_lib._concrete(x) for x in jax.tree.leaves(cfg)):
+        config_lib.validate(cfg)
+    env = make_env(cfg) if env is None else env
+    t, c = cfg.train, cfg.smm
+    n_epochs = num_epochs(cfg)
+    if n_epochs < 1:
+        raise config_lib.ConfigError(
+            f"train.total_env_steps must be >= warm-up ({warmup_steps(cfg)} steps, from train.learning_starts) "
+            f"+ train.steps_per_epoch ({t.steps_per_epoch}); got {t.total_env_steps}")
+    N, K, U, B = t.num_envs, c.num_skills, t.updates_per_step, t.batch_size
+    H = c.history_size
+    steps_per_epoch = t.steps_per_epoch // N
+    capacity = min(t.buffer_capacity, t.total_env_steps)
+    obs_size, act_size, num_goals = env.observation_size, env.action_size, env.num_goals
+    grid = grid_of(cfg, env)
+    disc_axes = jnp.asarray(grid.axes if c.disc_axes is None else tuple(c.disc_axes))
+    log_pz = -jnp.log(float(K))
+
+    wrapped = EpisodeWrapper(env, env.default_episode_length, 1)
+    v_reset, v_step = jax.vmap(wrapped.reset), jax.vmap(wrapped.step)
+    sac = make_sac(cfg.sac, obs_size, act_size, K)
+    disc_net = MLP(tuple(c.disc_hidden), K)
+    disc_opt = optax.adam(c.disc_learning_rate)
+    q = cfg.density
+    if q.kind == "vae":
+        vae_init, vae_update, vae_log_prob = vae.make(grid, K, q.vae_hidden, q.vae_code, q.vae_beta,
+                                                      q.vae_learning_rate)
+
+    def where_done(done, x, y):
+        d = jnp.reshape(done, done.shape + (1,) * (x.ndim - done.ndim))
+        return jnp.where(d, x, y)
+
+    def draw_actor(key, count):
+        """Which policy acts in a new episode: a history slot with prob history_prob, else H (current)."""
+        if c.history_prob == 0.0:
+            return jnp.full((N,), H, jnp.int32)
+        ku, ks = jax.random.split(key)
+        filled = jnp.minimum(count, H)
+        newest = (count - 1) % H
+        if c.history_sampling == "last":
+            slot = jnp.full((N,), newest)
+        elif c.history_sampling == "uniform":
+            slot = jax.random.randint(ks, (N,), 0, jnp.maximum(filled, 1))
+        else:  # exponential: age k (0 = newest) with weight 2^-k
+            ages = jnp.arange(H)
+            logits = jnp.where(ages < filled, -ages * jnp.log(2.0), -jnp.inf)
+            slot = (newest - jax.random.categorical(ks, logits, shape=(N,))) % H
+        use = jax.random.bernoulli(ku, c.history_prob, (N,)) & (filled > 0)
+        return jnp.where(use, slot, H).astype(jnp.int32)
+
+    def act(ts: TrainState, key, random: bool):
+        obs = ts.env_state.obs
+        if random:
+            return jax.random.uniform(key, (N, act_size), minval=-1.0, maxval=1.0)
+        z1 = jax.nn.one_hot(ts.z, K)
+        a, _ = sac.act(ts.sac.policy, obs, z1, key)
+        if c.history_prob > 0.0:
+            params = jax.tree.map(lambda h, p: jnp.concatenate([h, p[None]]), ts.history, ts.sac.policy)
+            a_all, _ = jax.vmap(sac.act, in_axes=(0, None, None, None))(params, obs, z1, key)
+            a = a_all[ts.actor, jnp.arange(N)]
+        return a
+
+    def env_step(ts: TrainState, random: bool):
+        """Acts in all envs, stores the transitions, auto-resets finished episodes."""
+        rng, k_act, k_z, k_actor = jax.random.split(ts.rng, 4)
+        a = act(ts, k_act, random)
+        nstate = v_step(ts.env_state, a)
+        s2, done, trunc = nstate.obs, nstate.done, nstate.info["truncation"]
+        r_env = nstate.reward
+        transition = {"s": ts.env_state.obs, "z": ts.z, "a": a, "r_env": r_env, "s2": s2,
+                      "done": done * (1.0 - trunc), "truncation": trunc}
+        buffer = replay.add(ts.buffer, transition)
+        visits = histogram.observe(ts.visits, s2, ts.z)
+        ep_return = ts.ep_return + r_env
+        goal = nstate.metrics["goal"].astype(jnp.int32)
+        done_b = done > 0
+        env_metrics = {
+            "return_sum": jnp.sum(jnp.where(done_b, ep_return, 0.0)),
+            "episodes": jnp.sum(done),
+            "obs_sum": jnp.sum(s2, axis=0),
+            "goal_hits": jnp.sum(jax.nn.one_hot(goal, num_goals), axis=0),
+            "r_env": jnp.mean(r_env),
+        }
+        # Auto-reset (as brax's AutoResetWrapper, but the true s' was stored above).
+        reset = nstate.replace(
+            pipeline_state=jax.tree.map(lambda x, y: where_done(done_b, x, y),
+                                        ts.first_state.pipeline_state, nstate.pipeline_state),
+            obs=where_done(done_b, ts.first_state.obs, s2),
+            done=jnp.zeros_like(done),
+            info=dict(nstate.info, steps=jnp.where(done_b, 0.0, nstate.info["steps"])))
+        z = jnp.where(done_b, jax.random.randint(k_z, (N,), 0, K), ts.z)
+        actor = jnp.where(done_b, draw_actor(k_actor, ts.history_count), ts.actor)
+        ts = ts.replace(env_state=reset, z=z, actor=actor, ep_return=jnp.where(done_b, 0.0, ep_return),
+                        buffer=buffer, visits=visits, env_steps=ts.env_steps + N, rng=rng)
+        return ts, env_metrics
+
+    def log_d_of(disc_params, s, z):
+        if K == 1:
+            return jnp.zeros(s.shape[:-1])
+        logits = disc_net.apply(disc_params, s[..., disc_axes])
+        return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
+
+    def update(ts: TrainState, key):
+        """One gradient update of q (VAE), d and SAC on a replay batch."""
+        k_batch, k_vae, k_sac = jax.random.split(key, 3)
+        b = replay.sample(ts.buffer, k_batch, B)
+        m = {}
+        vae_state = ts.vae
+        if q.kind == "vae":
+            vae_state, vm = vae_update(ts.vae, b["s2"], b["z"], k_vae)
+            m.update(vm)
+            log_q = vae_log_prob(vae_state, b["s2"], b["z"])
+        else:
+            log_q = histogram.log_prob(ts.visits, b["s2"], b["z"], q.count_floor)
+        disc, disc_opt_state = ts.disc, ts.disc_opt
+        if K > 1:
+            def disc_loss(p):
+                return -jnp.mean(log_d_of(p, b["s2"], b["z"]))
+            ld, g = jax.value_and_grad(disc_loss)(ts.disc)
+            upd, disc_opt_state = disc_opt.update(g, ts.disc_opt, ts.disc)
+            disc = optax.apply_updates(ts.disc, upd)
+            log_d = log_d_of(disc, b["s2"], b["z"])
+            m["disc_loss"] = ld   # cross-entropy: an estimate of H[z|s]
+            m["disc_accuracy"] = jnp.mean(
+                jnp.argmax(disc_net.apply(disc, b["s2"][..., disc_axes]), -1) == b["z"])
+        else:
+            log_d = jnp.zeros((B,))
+            m["disc_loss"] = jnp.zeros(())
+            m["disc_accuracy"] = jnp.ones(())
+        r, terms = smm_reward(b["r_env"], log_q, log_d, log_pz, c)
+        m.update({k: jnp.mean(v) for k, v in terms.items()})
+        m["reward"] = jnp.mean(r)
+        m["log_q"] = jnp.mean(log_q)
+        batch = Batch(b["s"], jax.nn.one_hot(b["z"], K), b["a"], r, b["s2"], b["done"])
+        sac_state, sm = sac.update(ts.sac, batch, k_sac)
+        m.update(sm)
+        return ts.replace(sac=sac_state, disc=disc, disc_opt=disc_opt_state, vae=vae_state), m
+
+    def train_step(ts: TrainState, _):
+        ts, em = env_step(ts, random=False)
+        rng, key = jax.random.split(ts.rng)
+        ts, um = jax.lax.scan(update, ts.replace(rng=rng), jax.random.split(key, U))
+        return ts, (em, jax.tree.map(jnp.mean, um))
+
+    def init(key) -> TrainState:
+        key = _raw_key(key)
+        k_env, k_sac, k_disc, k_vae, k_z, k_rest = jax.random.split(key, 6)
+        env_state = v_reset(jax.random.split(k_env, N))
+        sac_state = sac.init(k_sac)
+        if K > 1:
+            disc = disc_net.init(k_disc, jnp.zeros((1, disc_axes.shape[0])))
+            disc_state = disc_opt.init(disc)
+        else:
+            disc, disc_state = None, None
+        example = {"s": env_state.obs[0], "z": jnp.zeros((), jnp.int32), "a": jnp.zeros(act_size),
+                   "r_env": jnp.zeros(()), "s2": env_state.obs[0], "done": jnp.zeros(()),
+                   "truncation": jnp.zeros(())}
+        history = None
+        if H > 0:
+            history = jax.tree.map(lambda p: jnp.broadcast_to(p, (H,) + p.shape), sac_state.policy)
+        ts = TrainState(
+            env_state=env_state, first_state=env_state, z=jax.random.randint(k_z, (N,), 0, K),
+            actor=jnp.full((N,), H, jnp.int32), ep_return=jnp.zeros(N), sac=sac_state, disc=disc,
+            disc_opt=disc_state, vae=vae_init(k_vae) if q.kind == "vae" else None,
+            visits=histogram.init(K, grid), buffer=replay.init(example, capacity), history=history,
+            history_count=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32),
+            epoch=jnp.zeros((), jnp.int32), rng=k_rest)
+        ts, _ = jax.lax.scan(lambda s, _: env_step(s, random=True), ts, None, length=warmup_steps(cfg) // N)
+        return ts
+
+    def epoch(ts: TrainState):
+        """``steps_per_epoch`` env steps with updates; returns the new state and the epoch's metrics."""
+        ts, (em, um) = jax.lax.scan(train_step, ts, None, length=steps_per_epoch)
+        episodes = jnp.sum(em["episodes"])
+        metrics = {k: jnp.mean(v) for k, v in um.items()}
+        metrics.update({
+            "env_steps": ts.env_steps,
+            "episodes": episodes,
+            "episode_return": jnp.where(episodes > 0, jnp.sum(em["return_sum"]) / jnp.maximum(episodes, 1),
+                                        jnp.nan),
+            "obs_mean": jnp.sum(em["obs_sum"], axis=0) / (steps_per_epoch * N),
+            "goal_hits": jnp.sum(em["goal_hits"], axis=0),
+            "r_env": jnp.mean(em["r_env"]),
+        })
+        losses = jnp.stack([metrics[k] for k in ("critic_loss", "actor_loss", "alpha_loss", "disc_loss")]
+                           + ([metrics["vae_loss"]] if q.kind == "vae" else []))
+        metrics["nonfinite"] = ~jnp.all(jnp.isfinite(losses))
+        if H > 0:
+            take = ts.epoch % c.history_every_epochs == 0
+            slot = ts.history_count % H
+            history = jax.tree.map(lambda h, p: h.at[slot].set(jnp.where(take, p, h[slot])),
+                                   ts.history, ts.sac.policy)
+            ts = ts.replace(history=history, history_count=ts.history_count + take.astype(jnp.int32))
+        return ts.replace(epoch=ts.epoch + 1), metrics
+
+    def train(key):
+        ts = init(key)
+        return jax.lax.scan(lambda s, _: epoch(s), ts, None, length=n_epochs)
+
+    train.init, train.epoch, train.num_epochs, train.env, train.grid = init, epoch, n_epochs, env, grid
+    return train

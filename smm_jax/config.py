@@ -165,6 +165,11 @@ def _env_options(name: str) -> dict:
 
 def _coerce(key: str, value, current):
     """Turns a CLI string or a loaded value into the type the field holds, or raises ConfigError."""
+    if isinstance(value, str) and isinstance(current, float) and not isinstance(current, bool):
+        try:
+            value = float(value)
+        except ValueError:
+            raise ConfigError(f"{key} must be a number; got {value!r}") from None
     if isinstance(value, str) and not isinstance(current, str):
         try:
             value = yaml.safe_load(value)

@@ -1,0 +1,110 @@
+"""The trainer as a whole: jit behaviour, vmap over seeds and hyperparameters, determinism, learning."""
+import jax
+import numpy as np
+import pytest
+
+import envs
+from envs.two_state import state_marginal
+from smm_jax import default_config, make_train, override, stack
+
+TINY = {"train.total_env_steps": 3000, "train.steps_per_epoch": 500, "train.learning_starts": 500,
+        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_step": 1,
+        "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16), "smm.num_skills": 2}
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    cfg = override(default_config("two_state"), TINY)
+    return cfg, make_train(cfg, envs.make("two_state"))
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tiny):
+    _, train = tiny
+    keys = jax.random.split(jax.random.key(0), 2)
+    f = jax.jit(train)
+    alone = [f(k)[1] for k in keys]
+    together = jax.jit(jax.vmap(train))(keys)[1]
+    return alone, together
+
+
+def _close(a, b, **kw):
+    for k in a:
+        np.testing.assert_allclose(np.asarray(a[k], float), np.asarray(b[k], float), err_msg=k, **kw)
+
+
+def test_metrics_shapes(tiny, tiny_runs):
+    cfg, train = tiny
+    m = tiny_runs[0][0]
+    assert train.num_epochs == (3000 - 500) // 500 == 5
+    assert m["env_steps"].tolist() == [500 + 500 * (i + 1) for i in range(5)]
+    assert m["obs_mean"].shape == (5, 2) and m["goal_hits"].shape == (5, 0)
+    for k in ("episode_return", "reward_env", "reward_state_entropy", "reward_latent_conditional",
+              "reward_latent_entropy", "critic_loss", "disc_loss"):
+        assert m[k].shape == (5,), k
+    np.testing.assert_allclose(np.asarray(m["obs_mean"]).sum(-1), 1.0, rtol=1e-5)   # one-hot states
+    # -c_latent * log p(z) with K = 2 and uniform p(z)
+    np.testing.assert_allclose(np.asarray(m["reward_latent_entropy"]), np.log(2.0), rtol=1e-5)
+
+
+def test_vmap_over_seeds_equals_each_seed_alone(tiny_runs):
+    alone, together = tiny_runs
+    for i, m in enumerate(alone):
+        _close(m, jax.tree.map(lambda x: x[i], together), rtol=2e-4, atol=2e-5)
+    assert not np.allclose(alone[0]["critic_loss"], alone[1]["critic_loss"])  # seeds differ
+
+
+def test_same_seed_is_bitwise_deterministic(tiny, tiny_runs):
+    _, train = tiny
+    again = jax.jit(train)(jax.random.split(jax.random.key(0), 2)[0])[1]
+    for k, v in tiny_runs[0][0].items():
+        np.testing.assert_array_equal(np.asarray(v), np.asarray(again[k]), err_msg=k)
+
+
+def test_epoch_loop_compiles_once_and_matches_the_scan(tiny, tiny_runs):
+    _, train = tiny
+    traces = []
+
+    def counted(ts):
+        traces.append(1)
+        return train.epoch(ts)
+
+    epoch = jax.jit(counted)
+    ts = jax.jit(train.init)(jax.random.split(jax.random.key(0), 2)[0])
+    rows = []
+    for _ in range(train.num_epochs):
+        ts, m = epoch(ts)
+        rows.append(m)
+    assert len(traces) == 1, f"epoch was traced {len(traces)} times"
+    loop = jax.tree.map(lambda *x: np.stack(x), *rows)
+    _close(loop, tiny_runs[0][0], rtol=2e-4, atol=2e-5)
+
+
+def test_vmap_sweeps_a_learning_rate(tiny):
+    cfg, _ = tiny
+    env = envs.make("two_state")
+    lrs = [1e-3, 3e-2]
+    swept = stack(cfg, {"sac.learning_rate": lrs})
+    key = jax.random.key(3)
+    run = jax.jit(jax.vmap(lambda c, k: make_train(c, env)(k)[1], in_axes=(0, None)))
+    together = run(swept, key)
+    for i, lr in enumerate(lrs):
+        alone = jax.jit(make_train(override(cfg, {"sac.learning_rate": lr}), env))(key)[1]
+        _close(alone, jax.tree.map(lambda x: x[i], together), rtol=2e-4, atol=2e-5)
+    assert not np.allclose(together["critic_loss"][0], together["critic_loss"][1])
+
+
+@pytest.mark.slow
+def test_two_state_smm_reaches_uniform_and_sac_stays_at_the_random_marginal():
+    """Fig. 5: SMM's state marginal -> 50/50; max-action-entropy SAC -> about 40/60."""
+    env = envs.make("two_state")
+    p_a = {}
+    for method in ("smm", "sac"):
+        cfg = default_config("two_state", method=method)        # 20k env steps, K = 1
+        m = jax.jit(make_train(cfg, env))(jax.random.key(0))[1]
+        last = m["obs_mean"][-len(m["obs_mean"]) // 4:, 0]       # P(A), last quarter of training
+        p_a[method] = float(np.mean(last))
+    random_marginal = state_marginal(0.5, 100)[0]               # 0.399 for 100-step episodes from A
+    print(f"P(A): SMM {p_a['smm']:.3f}, SAC {p_a['sac']:.3f}, uniform-random policy {random_marginal:.3f}")
+    assert abs(p_a["smm"] - 0.5) < 0.05
+    assert abs(p_a["sac"] - random_marginal) < 0.03

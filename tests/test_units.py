@@ -1,0 +1,119 @@
+"""Unit tests of the pure pieces: reward, histogram density, ring buffer, SAC, config."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from smm_jax import ConfigError, default_config, override, replay
+from smm_jax.config import SMMConfig, SACConfig, from_dict, keys, stack, to_dict
+from smm_jax.density import histogram
+from smm_jax.rewards import smm_reward
+from smm_jax.sac import Batch, make_sac
+
+
+def test_reward_terms_and_sign():
+    c = SMMConfig(state_entropy_coeff=2.0, latent_conditional_entropy_coeff=3.0, latent_entropy_coeff=5.0,
+                  rl_coeff=0.5, reward_scale=10.0)
+    r_env, log_q, log_d, log_pz = jnp.array([1.0]), jnp.array([-2.0]), jnp.array([-0.5]), jnp.log(0.25)
+    r, t = smm_reward(r_env, log_q, log_d, log_pz, c)
+    assert t["reward_env"] == pytest.approx(5.0)                  # c_rl * scale * r_env
+    assert t["reward_state_entropy"] == pytest.approx(4.0)        # -c_state * log q
+    assert t["reward_latent_conditional"] == pytest.approx(-1.5)  # +c_lc * log d  (paper's sign)
+    assert t["reward_latent_entropy"] == pytest.approx(-5.0 * np.log(0.25))
+    assert r[0] == pytest.approx(5.0 + 4.0 - 1.5 - 5.0 * np.log(0.25))
+    _, t2 = smm_reward(r_env, log_q, log_d, log_pz, c.replace(released_code_sign=True))
+    assert t2["reward_latent_conditional"] == pytest.approx(1.5)  # released code: -log d
+
+
+def test_histogram_log_prob_matches_numpy_counts():
+    grid = histogram.make_grid((0, 1), ((-1.0, 1.0), (0.0, 2.0)), 0.5)
+    assert grid.shape == (4, 4)
+    rng = np.random.default_rng(0)
+    s = rng.uniform([-1, 0], [1, 2], size=(500, 2)).astype(np.float32)
+    z = rng.integers(0, 3, 500)
+    h = histogram.observe(histogram.init(3, grid), jnp.asarray(s), jnp.asarray(z))
+    cells = np.floor((s - np.array([-1.0, 0.0])) / 0.5).astype(int)
+    counts = np.zeros((3, 4, 4))
+    np.add.at(counts, (z, cells[:, 0], cells[:, 1]), 1)
+    np.testing.assert_array_equal(np.asarray(histogram.visits(h)), counts)
+    lp = histogram.log_prob(h, jnp.asarray(s), jnp.asarray(z))
+    expect = np.log(counts[z, cells[:, 0], cells[:, 1]] / counts.sum((1, 2))[z])
+    np.testing.assert_allclose(np.asarray(lp), expect, rtol=1e-5)
+    # unseen bin -> floor count; off-grid states land in the edge bin
+    empty = histogram.init(1, grid)
+    assert float(histogram.log_prob(empty, jnp.zeros((1, 2)), jnp.zeros(1, jnp.int32), 1.0)[0]) == 0.0
+    assert int(histogram.bin_index(grid, jnp.array([5.0, -3.0]))) == int(histogram.bin_index(grid, jnp.array([0.9, 0.1])))
+
+
+def test_ring_buffer_wraps_around():
+    buf = replay.init({"x": jnp.zeros(2), "i": jnp.zeros((), jnp.int32)}, capacity=5)
+    add = jax.jit(replay.add)
+    for step in range(4):  # 4 adds of 3 rows -> 12 rows written into 5 slots
+        rows = jnp.arange(3 * step, 3 * step + 3)
+        buf = add(buf, {"x": jnp.stack([rows, rows], -1).astype(jnp.float32), "i": rows})
+    assert int(buf.size) == 5 and int(buf.ptr) == 12 % 5
+    # the last 5 rows written were 7..11, at positions 7%5 .. 11%5
+    np.testing.assert_array_equal(np.sort(np.asarray(buf.data["i"])), np.arange(7, 12))
+    assert int(buf.data["i"][11 % 5]) == 11
+    batch = replay.sample(buf, jax.random.key(0), 64)
+    assert set(np.asarray(batch["i"]).tolist()) <= set(range(7, 12))
+    assert bool(replay.can_sample(buf, 5)) and not bool(replay.can_sample(buf, 6))
+
+
+def _tiny_batch(n, r, done):
+    return Batch(s=jnp.zeros((n, 1)), z=jnp.ones((n, 1)), a=jnp.zeros((n, 1)), r=jnp.full((n,), r),
+                 s2=jnp.zeros((n, 1)), done=jnp.full((n,), done))
+
+
+def test_sac_critic_learns_the_terminal_reward_and_alpha_follows_entropy():
+    c = SACConfig(hidden=(32, 32), learning_rate=3e-3, alpha_learning_rate=3e-2, target_entropy=-5.0)
+    sac = make_sac(c, obs_size=1, action_size=1, num_skills=1)
+    st = sac.init(jax.random.key(0))
+    upd = jax.jit(sac.update)
+    b = _tiny_batch(64, r=2.0, done=1.0)       # terminal transitions: Q* = r exactly
+    for i in range(400):
+        st, m = upd(st, b, jax.random.key(i))
+    q = sac.q.apply(st.q, b.s, b.z, b.a)
+    np.testing.assert_allclose(np.asarray(q), 2.0, atol=0.1)
+    # entropy (about 1) is above the target (-5): alpha must have gone down from 1
+    assert float(m["alpha"]) < 0.5
+
+
+def test_sac_bootstraps_through_time_limits_and_no_entropy_mode():
+    c = SACConfig(hidden=(32, 32), learning_rate=3e-3, discount=0.5, action_entropy=False, tau=0.05)
+    sac = make_sac(c, obs_size=1, action_size=1, num_skills=1)
+    st = sac.init(jax.random.key(1))
+    upd = jax.jit(sac.update)
+    b = _tiny_batch(64, r=1.0, done=0.0)       # never terminal: Q* = r / (1 - gamma) = 2
+    for i in range(1500):
+        st, m = upd(st, b, jax.random.key(i))
+    assert float(m["alpha"]) == 0.0
+    np.testing.assert_allclose(np.asarray(sac.q.apply(st.q, b.s, b.z, b.a)), 2.0, atol=0.15)
+
+
+def test_override_parses_checks_and_suggests():
+    cfg = default_config("two_state")
+    cfg = override(cfg, {"smm.num_skills": "3", "sac.learning_rate": "1e-3", "sac.hidden": "[16, 16]",
+                         "sac.action_entropy": "false", "env.episode_length": 50})
+    assert cfg.smm.num_skills == 3 and cfg.sac.learning_rate == 1e-3 and cfg.sac.hidden == (16, 16)
+    assert cfg.sac.action_entropy is False and cfg.env.kwargs() == {"episode_length": 50}
+    with pytest.raises(ConfigError, match="did you mean 'smm.num_skills'"):
+        override(cfg, {"smm.num_skill": 2})
+    with pytest.raises(ConfigError, match="smm.num_skills must be an integer >= 1"):
+        override(cfg, {"smm.num_skills": 0})
+    with pytest.raises(ConfigError, match="train.batch_size must be <= train.buffer_capacity"):
+        override(cfg, {"train.batch_size": 512, "train.buffer_capacity": 100})
+    with pytest.raises(ConfigError, match="smm.num_skills must be an integer"):
+        override(cfg, {"smm.num_skills": "two"})
+    with pytest.raises(ConfigError, match="method must be one of"):
+        default_config("two_state", method="ppo")
+    assert from_dict(to_dict(cfg)) == cfg
+    assert "train.updates_per_step" in keys(cfg) and "env.start_state" in keys(cfg)
+
+
+def test_stack_rejects_static_fields():
+    cfg = default_config("two_state")
+    st = stack(cfg, {"sac.learning_rate": [1e-3, 3e-4]})
+    assert st.sac.learning_rate.shape == (2,) and st.smm.reward_scale.shape == (2,)
+    with pytest.raises(ConfigError, match="static"):
+        stack(cfg, {"smm.num_skills": [1, 2]})

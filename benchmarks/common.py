@@ -1,0 +1,52 @@
+"""Shared helpers for the benchmarks: machine description, JSON + RESULTS.md writing, timing."""
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+HERE = Path(__file__).resolve().parent
+
+
+def machine() -> str:
+    dev = jax.devices()[0]
+    kind = getattr(dev, "device_kind", dev.platform)
+    return f"{platform.node() or 'host'}: {os.cpu_count()} cpu cores, jax {jax.__version__} on {dev.platform} ({kind})"
+
+
+def timed(fn, *args, repeats: int = 3):
+    """(compile_s, best_run_s, output): first call compiles, then the best of ``repeats`` runs."""
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t0)
+    return compile_s, best, out
+
+
+def record(name: str, results: dict, summary: str) -> Path:
+    """Writes results/NAME-<date>.json and appends one line to RESULTS.md."""
+    today = datetime.date.today().isoformat()
+    payload = {"benchmark": name, "date": today, "machine": machine(),
+               "command": " ".join([Path(sys.executable).name] + sys.argv), "results": results}
+    out = HERE / "results" / f"{name}-{today}.json"
+    out.parent.mkdir(exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(payload, indent=2))
+    os.replace(tmp, out)
+    md = HERE / "RESULTS.md"
+    if not md.exists():
+        md.write_text("# Benchmark results\n\nOne line per run: date | benchmark | machine | command | numbers.\n"
+                      "Ratios are measured side by side in the same process.\n\n")
+    with md.open("a") as f:
+        f.write(f"- {today} | {name} | {payload['machine']} | `{payload['command']}` | {summary}\n")
+    return out

@@ -1,0 +1,122 @@
+"""Orbax checkpoints of the whole TrainState (params, optimiser states, buffer, density, history, rng).
+
+A run's checkpoints live in ``<run>/checkpoints/epoch_<NNNNNN>``, one directory per save, named by
+the number of epochs done. Orbax writes each into a temporary directory and renames it when it is
+complete, so a killed run never leaves a half checkpoint under a final name; ``latest`` skips any
+directory orbax has not finalised. ``keep`` bounds how many are kept (oldest deleted first).
+
+Restoring needs the abstract state (``jax.eval_shape(train.init, key)``), which fixes the tree
+structure, the static fields (histogram grid) and the shapes; a checkpoint of another config fails
+to restore and is reported like an unreadable one.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import re
+import shutil
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+
+_NAME = re.compile(r"^epoch_(\d+)$")
+
+
+class CheckpointError(RuntimeError):
+    """No checkpoint could be restored; the message names each one tried and why it failed."""
+
+
+def _quiet_orbax():
+    # Orbax logs every save/restore at INFO through absl; keep the CLI's stderr for the user.
+    for name in ("absl", "orbax", "orbax.checkpoint"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+
+
+def _checkpointer():
+    import orbax.checkpoint as ocp  # noqa: PLC0415 (slow import; only when checkpointing)
+
+    _quiet_orbax()
+    return ocp.StandardCheckpointer()
+
+
+def name_of(epoch: int) -> str:
+    return f"epoch_{int(epoch):06d}"
+
+
+def _finalised(path: Path) -> bool:
+    # Orbax renames the temporary directory on commit; on filesystems without atomic rename it
+    # writes commit_success.txt instead. Either way an unfinished save has no final name or marker.
+    return path.is_dir() and ((path / "_CHECKPOINT_METADATA").exists()
+                              or (path / "commit_success.txt").exists())
+
+
+def list_checkpoints(directory) -> list[tuple[int, Path]]:
+    """(epoch, path) of every finalised checkpoint under ``directory``, oldest first."""
+    d = Path(directory)
+    if not d.is_dir():
+        return []
+    out = []
+    for p in d.iterdir():
+        m = _NAME.match(p.name)
+        if m and _finalised(p):
+            out.append((int(m.group(1)), p))
+    return sorted(out)
+
+
+def save(directory, epoch: int, state: Any, keep: int | None = 3) -> Path:
+    """Saves ``state`` as ``directory/epoch_<epoch>`` (replacing one of that name) and keeps the
+    newest ``keep`` checkpoints (None: all). Returns the checkpoint's path."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / name_of(epoch)
+    state = jax.device_get(state)
+    with _checkpointer() as ckpt:
+        ckpt.save(path.absolute(), state, force=True)
+        ckpt.wait_until_finished()
+    if keep is not None:
+        for _, old in list_checkpoints(d)[:-keep]:
+            shutil.rmtree(old, ignore_errors=True)
+    return path
+
+
+def restore(path, abstract_state: Any) -> Any:
+    """Restores the checkpoint at ``path`` into the structure of ``abstract_state``."""
+    with _checkpointer() as ckpt:
+        return ckpt.restore(Path(path).absolute(), abstract_state)
+
+
+def restore_latest(directory, abstract_state: Any, warn: Callable[[str], None] | None = None,
+                   ) -> tuple[int, Path, Any]:
+    """(epoch, path, state) of the newest checkpoint that restores; each one that does not is
+    reported through ``warn`` by name and the one before it is tried. Raises CheckpointError when
+    none restores (or there are none)."""
+    found = list_checkpoints(directory)
+    if not found:
+        raise CheckpointError(f"no checkpoint in {directory}")
+    failures = []
+    for epoch, path in reversed(found):
+        try:
+            return epoch, path, restore(path, abstract_state)
+        except Exception as e:  # noqa: BLE001 (any reason a checkpoint cannot be read is reported)
+            why = _one_line(e)
+            failures.append(f"{path.name}: {why}")
+            if warn is not None:
+                warn(f"checkpoint {path} cannot be read ({why}); trying the previous one")
+    raise CheckpointError(f"no readable checkpoint in {directory} (tried {'; '.join(failures)})")
+
+
+def _one_line(e: BaseException) -> str:
+    msg = str(e).strip().splitlines()
+    text = msg[0] if msg else ""
+    return f"{type(e).__name__}: {text[:200]}" if text else type(e).__name__
+
+
+def latest_path(directory) -> Path | None:
+    found = list_checkpoints(directory)
+    return found[-1][1] if found else None
+
+
+def remove_all(directory) -> None:
+    if os.path.isdir(directory):
+        shutil.rmtree(directory)

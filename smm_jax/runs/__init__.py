@@ -1,0 +1,13 @@
+"""Run directories: what a training run leaves on disk, and how to read it back.
+
+    <run>/run.json          what ran: seeds, env, method, epochs, status, command line (marks a run dir)
+    <run>/config.json       the resolved config (``config.to_dict``), for ``config.from_dict``
+    <run>/metrics.jsonl     one JSON object per epoch per seed ("seed", "epoch", metrics; NaN -> null)
+    <run>/tb/               TensorBoard event files (scalars per seed)
+    <run>/checkpoints/      orbax checkpoints epoch_<NNNNNN> of the whole TrainState (smm_jax.checkpoint)
+    <run>/curves.png, heatmap.png   plots (smm_jax.runs.plots); eval.json, trajectories.png from eval
+
+Everything here is I/O on top of the pure core; the core never imports it.
+"""
+from smm_jax.runs.rundir import RunDir, RunDirError, atomic_write_json, atomic_write_text  # noqa: F401
+from smm_jax.runs.metrics import MetricsLog, TensorBoard, jsonable, read_metrics  # noqa: F401

@@ -1,0 +1,119 @@
+"""Evaluation of a trained mixture: roll out each skill, the current mixture and the historical
+mixture, and measure the state marginal they induce. Pure and jit-able; no I/O.
+
+    ev = make_evaluate(cfg, env, episodes=16)
+    out = jax.jit(ev)(ts.sac.policy, ts.history, ts.history_count, key)   # one seed's TrainState
+
+Groups of episodes (``groups(K)``): ``skill_<k>`` (the current policy with z = k), ``mixture``
+(the current policy, z ~ p(z) per episode) and ``historical`` (a policy snapshot drawn uniformly
+from the filled history slots, z ~ p(z); the current policy when there is no history), which is
+the mixture fictitious play averages (paper, App. A). For each group:
+  * ``visits``: counts of the visited states s_1..s_T on the density grid, shape ``grid.shape``;
+  * ``coverage``: (num_goals,) fraction of the group's episodes that enter goal region i (for the
+    star mazes, the goal at the end of hall i);
+  * ``entropy``: entropy (nats) of the visited-state histogram on the grid (the "state entropy of
+    visited xy" for the star mazes, whose grid is xy);
+  * ``episode_return``: mean env return of an episode;
+  * ``xy``: (episodes, T, 2) the first two grid axes of each step, for drawing trajectories.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from smm_jax.density import histogram
+from smm_jax.sac import make_sac
+from smm_jax.train import grid_of
+
+
+def groups(num_skills: int) -> list[str]:
+    return [f"skill_{k}" for k in range(num_skills)] + ["mixture", "historical"]
+
+
+def entropy(counts: jax.Array) -> jax.Array:
+    """Entropy (nats) of the distribution ``counts / sum(counts)`` over all its cells."""
+    c = jnp.ravel(counts).astype(jnp.float32)
+    p = c / jnp.maximum(jnp.sum(c), 1e-12)
+    return -jnp.sum(jnp.where(p > 0, p * jnp.log(jnp.where(p > 0, p, 1.0)), 0.0))
+
+
+def make_rollout(cfg, env, horizon: int | None = None):
+    """``rollout(params, actor, z, key) -> (obs (E, T, obs), goal (E, T), reward (E, T))``.
+
+    ``params`` is a stack of policy params with a leading axis; episode e acts with
+    ``params[actor[e]]`` and skill ``z[e]``; actions are sampled (the stochastic policy whose state
+    marginal was trained)."""
+    K = cfg.smm.num_skills
+    T = env.default_episode_length if horizon is None else horizon
+    sac = make_sac(cfg.sac, env.observation_size, env.action_size, K)
+
+    def one_episode(params, z, key):
+        k_reset, k_act = jax.random.split(key)
+        state = env.reset(k_reset)
+        z1 = jax.nn.one_hot(z, K)
+
+        def step(state, k):
+            a, _ = sac.act(params, state.obs, z1, k)
+            state = env.step(state, a)
+            return state, (state.obs, state.metrics["goal"].astype(jnp.int32), state.reward)
+
+        _, out = jax.lax.scan(step, state, jax.random.split(k_act, T))
+        return out
+
+    def rollout(params, actor, z, key):
+        per_episode = jax.tree.map(lambda p: p[actor], params)
+        return jax.vmap(one_episode)(per_episode, z, jax.random.split(key, z.shape[0]))
+
+    return rollout
+
+
+def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
+    """``evaluate(policy, history, history_count, key) -> {group: stats}`` for one seed (see the
+    module docstring); ``history`` may be None (no snapshots)."""
+    K, H, E = cfg.smm.num_skills, cfg.smm.history_size, episodes
+    grid = grid_of(cfg, env)
+    num_goals = int(env.num_goals)
+    rollout = make_rollout(cfg, env, horizon)
+    names = groups(K)
+
+    def evaluate(policy, history, history_count, key):
+        k_mix, k_hist_z, k_slot, k_roll = jax.random.split(key, 4)
+        if history is None or H == 0:
+            params = jax.tree.map(lambda p: p[None], policy)
+            current, hist_actor = 0, jnp.zeros((E,), jnp.int32)
+        else:
+            params = jax.tree.map(lambda h, p: jnp.concatenate([h, p[None]]), history, policy)
+            current = H
+            filled = jnp.minimum(history_count, H)
+            slot = jax.random.randint(k_slot, (E,), 0, jnp.maximum(filled, 1))
+            hist_actor = jnp.where(filled > 0, slot, current).astype(jnp.int32)
+        z = jnp.concatenate([jnp.repeat(jnp.arange(K), E), jax.random.randint(k_mix, (E,), 0, K),
+                             jax.random.randint(k_hist_z, (E,), 0, K)]).astype(jnp.int32)
+        actor = jnp.concatenate([jnp.full(((K + 1) * E,), current, jnp.int32), hist_actor])
+        obs, goal, reward = rollout(params, actor, z, k_roll)          # (G*E, T, ...)
+        G = K + 2
+        obs = obs.reshape((G, E) + obs.shape[1:])
+        goal = goal.reshape((G, E) + goal.shape[1:])
+        reward = reward.reshape((G, E) + reward.shape[1:])
+        idx = histogram.bin_index(grid, obs)                            # (G, E, T)
+        counts = jax.vmap(lambda i: jnp.zeros(grid.num_bins).at[i.ravel()].add(1.0))(idx)
+        if num_goals > 0:
+            entered = jnp.any(goal[..., None] == jnp.arange(num_goals), axis=2)   # (G, E, goals)
+            coverage = jnp.mean(entered.astype(jnp.float32), axis=1)
+        else:
+            coverage = jnp.zeros((G, 0))
+        xy_axes = jnp.asarray(grid.axes[:2])
+        out = {}
+        for g, name in enumerate(names):
+            out[name] = {
+                "visits": counts[g].reshape(grid.shape),
+                "coverage": coverage[g],
+                "goals_reached": jnp.sum(coverage[g] > 0),
+                "entropy": entropy(counts[g]),
+                "episode_return": jnp.mean(jnp.sum(reward[g], axis=-1)),
+                "xy": obs[g][..., xy_axes],
+            }
+        return out
+
+    evaluate.groups, evaluate.grid, evaluate.num_goals = names, grid, num_goals
+    return evaluate

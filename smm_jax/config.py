@@ -114,8 +114,8 @@ class Config:
 
 # Per-env defaults (the paper's App. D where it gives them).
 ENV_DEFAULTS: dict[str, dict[str, Any]] = {
-    "point_star": {"smm.reward_scale": 10.0, "density.bin_width": 0.5, "train.num_envs": 16,
-                   "train.updates_per_step": 4, "train.total_env_steps": 20_000},
+    "point_star": {"smm.reward_scale": 10.0, "density.bin_width": 0.5, "train.num_envs": 8,
+                   "train.updates_per_step": 2, "train.total_env_steps": 20_000},
     "ant_star": {"smm.reward_scale": 25.0, "density.bin_width": 0.5, "train.steps_per_epoch": 5000,
                  "train.total_env_steps": 500_000},
     "two_state": {"smm.num_skills": 1, "smm.reward_scale": 1.0, "density.bin_width": 1.0,

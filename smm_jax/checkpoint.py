@@ -83,7 +83,23 @@ def save(directory, epoch: int, state: Any, keep: int | None = 3) -> Path:
 def restore(path, abstract_state: Any) -> Any:
     """Restores the checkpoint at ``path`` into the structure of ``abstract_state``."""
     with _checkpointer() as ckpt:
-        return ckpt.restore(Path(path).absolute(), abstract_state)
+        state = ckpt.restore(Path(path).absolute(), abstract_state)
+    if abstract_state is not None:
+        _check_shapes(state, abstract_state)
+    return state
+
+
+def _check_shapes(state, abstract) -> None:
+    """Orbax restores an array of another shape as saved; a checkpoint of another config (other
+    buffer capacity, network sizes, number of seeds) must fail instead."""
+    got = jax.tree_util.tree_flatten_with_path(state)[0]
+    want = jax.tree_util.tree_flatten_with_path(abstract)[0]
+    if len(got) != len(want):
+        raise CheckpointError(f"it holds {len(got)} arrays, this config's state has {len(want)}")
+    for (p, a), (_, b) in zip(got, want):
+        if tuple(a.shape) != tuple(b.shape):
+            raise CheckpointError(f"{jax.tree_util.keystr(p)} has shape {tuple(a.shape)}, "
+                                  f"this config's state needs {tuple(b.shape)} (a checkpoint of another config?)")
 
 
 def restore_latest(directory, abstract_state: Any, warn: Callable[[str], None] | None = None,

@@ -44,6 +44,9 @@ class _Parser(argparse.ArgumentParser):
 # "Failed to import warp" to stdout when warp is absent; keep stdout for our own output.
 
 def _heavy():
+    import warnings  # noqa: PLC0415
+
+    warnings.filterwarnings("ignore", message="Brax System, piplines", category=UserWarning)
     with contextlib.redirect_stdout(io.StringIO()):
         import jax  # noqa: F401, PLC0415
 

@@ -12,6 +12,7 @@ to restore and is reported like an unreadable one.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import re
 import shutil
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import jax
+import numpy as np
 
 _NAME = re.compile(r"^epoch_(\d+)$")
 
@@ -70,7 +72,7 @@ def save(directory, epoch: int, state: Any, keep: int | None = 3) -> Path:
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     path = d / name_of(epoch)
-    state = jax.device_get(state)
+    state = _strip(jax.device_get(state))
     with _checkpointer() as ckpt:
         ckpt.save(path.absolute(), state, force=True)
         ckpt.wait_until_finished()
@@ -83,10 +85,31 @@ def save(directory, epoch: int, state: Any, keep: int | None = 3) -> Path:
 def restore(path, abstract_state: Any) -> Any:
     """Restores the checkpoint at ``path`` into the structure of ``abstract_state``."""
     with _checkpointer() as ckpt:
-        state = ckpt.restore(Path(path).absolute(), abstract_state)
+        state = ckpt.restore(Path(path).absolute(), None if abstract_state is None else _strip(abstract_state))
     if abstract_state is not None:
+        state = _refill(state, abstract_state)
         _check_shapes(state, abstract_state)
     return state
+
+
+def _empty(x) -> bool:
+    return hasattr(x, "shape") and math.prod(x.shape) == 0
+
+
+def _strip(tree):
+    """Zero-size arrays (e.g. an MJX state's empty ``act`` for a body without actuator state) as
+    None: orbax refuses to save them, and they carry nothing but a shape."""
+    return jax.tree.map(lambda x: None if _empty(x) else x, tree)
+
+
+def _refill(stripped, abstract):
+    """Puts the zero-size arrays of ``abstract`` back into a tree restored from ``_strip``."""
+    leaves, treedef = jax.tree.flatten(abstract)
+    it = iter(jax.tree.leaves(stripped))
+    out = [np.zeros(x.shape, x.dtype) if _empty(x) else next(it) for x in leaves]
+    if next(it, None) is not None:
+        raise CheckpointError("it holds more arrays than this config's state")
+    return jax.tree.unflatten(treedef, out)
 
 
 def _check_shapes(state, abstract) -> None:

@@ -305,8 +305,12 @@ def cmd_train(args) -> int:
 
     def save(epoch, state):
         nonlocal last_ckpt
-        last_ckpt = checkpoint.save(run.checkpoints, epoch, state, keep=args.keep)
         tb.flush()
+        try:
+            last_ckpt = checkpoint.save(run.checkpoints, epoch, state, keep=args.keep)
+        except Exception as e:  # noqa: BLE001 (disk full, ...: say so and keep training)
+            say(f"smm-jax: warning: checkpoint of epoch {epoch} failed ({checkpoint._one_line(e)}); "
+                f"last good checkpoint: {last_ckpt or 'none'}")
 
     if ts is None:
         ts = runner.init(runner.keys)

@@ -75,3 +75,11 @@ def test_restore_latest_of_another_config_or_nothing(setup, tmp_path):
     other = jax.eval_shape(lambda: {"a": np.zeros(5)})
     with pytest.raises(checkpoint.CheckpointError, match="epoch_000001"):
         checkpoint.restore_latest(tmp_path, other)
+
+
+def test_zero_size_arrays_round_trip(tmp_path):
+    # MJX states hold empty arrays (a point mass has no actuator state), which orbax cannot save.
+    tree = {"act": np.zeros((8, 0), np.float32), "q": np.arange(4.0, dtype=np.float32), "none": None}
+    path = checkpoint.save(tmp_path, 1, tree)
+    out = checkpoint.restore(path, jax.eval_shape(lambda: tree))
+    assert out["act"].shape == (8, 0) and np.array_equal(out["q"], tree["q"]) and out["none"] is None

@@ -13,11 +13,17 @@ This package imports nothing from ``smm_jax``.
 """
 from __future__ import annotations
 
+import contextlib
 import difflib
 import importlib
 import inspect
+import io
 
-from brax import envs as _brax_envs
+# mujoco.mjx prints "Failed to import warp" to stdout when the optional warp backend is absent;
+# MJX's JAX backend, which we use, does not need it, so keep it out of the CLI's output.
+with contextlib.redirect_stdout(io.StringIO()):
+    import mujoco.mjx  # noqa: F401
+from brax import envs as _brax_envs  # noqa: E402
 
 # name -> (module, class). Modules are imported when the env is first built.
 _REGISTRY: dict[str, tuple[str, str]] = {

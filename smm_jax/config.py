@@ -103,14 +103,6 @@ class Config:
     density: DensityConfig = DensityConfig()
     train: TrainConfig = TrainConfig()
 
-    @property
-    def num_epochs(self) -> int:
-        return self.train.total_env_steps // self.train.steps_per_epoch
-
-    @property
-    def steps_per_epoch_per_env(self) -> int:
-        return self.train.steps_per_epoch // self.train.num_envs
-
 
 # Per-env defaults (the paper's App. D where it gives them).
 ENV_DEFAULTS: dict[str, dict[str, Any]] = {

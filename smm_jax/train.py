@@ -3,8 +3,9 @@
 One *step* acts in all ``num_envs`` envs at once, stores the transitions, counts the new states in
 the visitation histogram and then does ``updates_per_step`` gradient updates, each: sample a batch
 -> VAE step (if q is the VAE) -> discriminator step -> pseudo-reward -> SAC step. An *epoch* is a
-``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. Before the first epoch, ``init``
-fills the buffer with ``learning_starts`` env steps of uniform random actions.
+``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. The first ``learning_starts`` env
+steps (at least one batch) act uniformly at random and do no updates; they are part of the first
+epoch(s), so one scan body (and one compilation of the env step) serves the whole run.
 
 The returned ``train`` also carries ``train.init(key)``, ``train.epoch(state)`` and
 ``train.num_epochs``, so a caller can run epoch by epoch (progress, checkpoints) with one compiled
@@ -70,12 +71,13 @@ def grid_of(cfg: config_lib.Config, env) -> histogram.Grid:
 
 
 def warmup_steps(cfg: config_lib.Config) -> int:
+    """Env steps of random actions before the first update (learning_starts, at least one batch)."""
     n = cfg.train.num_envs
     return n * math.ceil(max(cfg.train.learning_starts, cfg.train.batch_size) / n)
 
 
 def num_epochs(cfg: config_lib.Config) -> int:
-    return (cfg.train.total_env_steps - warmup_steps(cfg)) // cfg.train.steps_per_epoch
+    return cfg.train.total_env_steps // cfg.train.steps_per_epoch
 
 
 def _raw_key(key):
@@ -88,11 +90,11 @@ def make_train(cfg: config_lib.Config, env=None):
         config_lib.validate(cfg)
     env = make_env(cfg) if env is None else env
     t, c = cfg.train, cfg.smm
-    n_epochs = num_epochs(cfg)
-    if n_epochs < 1:
+    n_epochs, warm = num_epochs(cfg), warmup_steps(cfg)
+    if warm >= n_epochs * t.steps_per_epoch:
         raise config_lib.ConfigError(
-            f"train.total_env_steps must be >= warm-up ({warmup_steps(cfg)} steps, from train.learning_starts) "
-            f"+ train.steps_per_epoch ({t.steps_per_epoch}); got {t.total_env_steps}")
+            f"train.learning_starts must be < train.total_env_steps ({n_epochs * t.steps_per_epoch} in whole "
+            f"epochs), or nothing is learned; got {t.learning_starts} (at least one batch, {warm} steps)")
     N, K, U, B = t.num_envs, c.num_skills, t.updates_per_step, t.batch_size
     H = c.history_size
     steps_per_epoch = t.steps_per_epoch // N
@@ -134,22 +136,22 @@ def make_train(cfg: config_lib.Config, env=None):
         use = jax.random.bernoulli(ku, c.history_prob, (N,)) & (filled > 0)
         return jnp.where(use, slot, H).astype(jnp.int32)
 
-    def act(ts: TrainState, key, random: bool):
+    def act(ts: TrainState, key, learning):
+        """pi(a|s,z) of each env's acting policy; uniform random actions before learning starts."""
         obs = ts.env_state.obs
-        if random:
-            return jax.random.uniform(key, (N, act_size), minval=-1.0, maxval=1.0)
+        k_pi, k_rand = jax.random.split(key)
         z1 = jax.nn.one_hot(ts.z, K)
-        a, _ = sac.act(ts.sac.policy, obs, z1, key)
+        a, _ = sac.act(ts.sac.policy, obs, z1, k_pi)
         if c.history_prob > 0.0:
             params = jax.tree.map(lambda h, p: jnp.concatenate([h, p[None]]), ts.history, ts.sac.policy)
-            a_all, _ = jax.vmap(sac.act, in_axes=(0, None, None, None))(params, obs, z1, key)
+            a_all, _ = jax.vmap(sac.act, in_axes=(0, None, None, None))(params, obs, z1, k_pi)
             a = a_all[ts.actor, jnp.arange(N)]
-        return a
+        return jnp.where(learning, a, jax.random.uniform(k_rand, (N, act_size), minval=-1.0, maxval=1.0))
 
-    def env_step(ts: TrainState, random: bool):
+    def env_step(ts: TrainState, learning):
         """Acts in all envs, stores the transitions, auto-resets finished episodes."""
         rng, k_act, k_z, k_actor = jax.random.split(ts.rng, 4)
-        a = act(ts, k_act, random)
+        a = act(ts, k_act, learning)
         nstate = v_step(ts.env_state, a)
         s2, done, trunc = nstate.obs, nstate.done, nstate.info["truncation"]
         r_env = nstate.reward
@@ -222,11 +224,17 @@ def make_train(cfg: config_lib.Config, env=None):
         m.update(sm)
         return ts.replace(sac=sac_state, disc=disc, disc_opt=disc_opt_state, vae=vae_state), m
 
-    def train_step(ts: TrainState, _):
-        ts, em = env_step(ts, random=False)
+    def updates(ts: TrainState):
         rng, key = jax.random.split(ts.rng)
         ts, um = jax.lax.scan(update, ts.replace(rng=rng), jax.random.split(key, U))
-        return ts, (em, jax.tree.map(jnp.mean, um))
+        return ts, jax.tree.map(jnp.mean, um)
+
+    def train_step(ts: TrainState, _):
+        learning = ts.env_steps >= warm
+        ts, em = env_step(ts, learning)
+        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(lambda t: updates(t)[1], ts))
+        ts, um = jax.lax.cond(learning, updates, lambda t: (t, zeros), ts)
+        return ts, (em, um, learning)
 
     def init(key) -> TrainState:
         key = _raw_key(key)
@@ -251,15 +259,16 @@ def make_train(cfg: config_lib.Config, env=None):
             visits=histogram.init(K, grid), buffer=replay.init(example, capacity), history=history,
             history_count=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32),
             epoch=jnp.zeros((), jnp.int32), rng=k_rest)
-        ts, _ = jax.lax.scan(lambda s, _: env_step(s, random=True), ts, None, length=warmup_steps(cfg) // N)
         return ts
 
     def epoch(ts: TrainState):
         """``steps_per_epoch`` env steps with updates; returns the new state and the epoch's metrics."""
-        ts, (em, um) = jax.lax.scan(train_step, ts, None, length=steps_per_epoch)
+        ts, (em, um, learned) = jax.lax.scan(train_step, ts, None, length=steps_per_epoch)
         episodes = jnp.sum(em["episodes"])
-        metrics = {k: jnp.mean(v) for k, v in um.items()}
+        n_learned = jnp.sum(learned)   # update metrics average over the steps that did update
+        metrics = {k: jnp.sum(v) / jnp.maximum(n_learned, 1) for k, v in um.items()}
         metrics.update({
+            "updates": n_learned * U,
             "env_steps": ts.env_steps,
             "episodes": episodes,
             "episode_return": jnp.where(episodes > 0, jnp.sum(em["return_sum"]) / jnp.maximum(episodes, 1),

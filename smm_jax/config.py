@@ -88,7 +88,7 @@ class TrainConfig:
     num_envs: int = static(8)
     steps_per_epoch: int = static(1000)              # env steps (all envs together) per epoch
     batch_size: int = static(128)
-    updates_per_step: int = static(1)                # gradient updates per step of all envs
+    updates_per_step: int = static(1)                # gradient updates per step of all envs (0: none)
     buffer_capacity: int = static(1_000_000)
     learning_starts: int = static(1000)              # env steps of uniform random actions first
     seed: int = static(0)
@@ -266,10 +266,11 @@ def validate(cfg: Config) -> Config:
 
     need(cfg.method in METHODS, "method", "one of " + ", ".join(METHODS))
     need(d.num_skills >= 1, "smm.num_skills", f"an integer >= 1 (got {d.num_skills})")
-    for name in ("total_env_steps", "num_envs", "steps_per_epoch", "batch_size", "updates_per_step",
-                 "buffer_capacity"):
+    for name in ("total_env_steps", "num_envs", "steps_per_epoch", "batch_size", "buffer_capacity"):
         v = getattr(t, name)
         need(v >= 1, f"train.{name}", f"an integer >= 1 (got {v})")
+    need(t.updates_per_step >= 0, "train.updates_per_step",
+         f"an integer >= 0 (0 switches learning off; got {t.updates_per_step})")
     need(t.learning_starts >= 0, "train.learning_starts", f"an integer >= 0 (got {t.learning_starts})")
     need(t.steps_per_epoch % t.num_envs == 0, "train.steps_per_epoch",
          f"a multiple of train.num_envs={t.num_envs} (got {t.steps_per_epoch})")

@@ -224,7 +224,13 @@ def make_train(cfg: config_lib.Config, env=None):
         m.update(sm)
         return ts.replace(sac=sac_state, disc=disc, disc_opt=disc_opt_state, vae=vae_state), m
 
+    def no_updates(ts: TrainState):
+        shapes = jax.eval_shape(lambda t: update(t, jax.random.split(t.rng)[0])[1], ts)
+        return ts, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+
     def updates(ts: TrainState):
+        if U == 0:   # updates switched off (benchmarks: trainer overhead over the raw env)
+            return no_updates(ts)
         rng, key = jax.random.split(ts.rng)
         ts, um = jax.lax.scan(update, ts.replace(rng=rng), jax.random.split(key, U))
         return ts, jax.tree.map(jnp.mean, um)
@@ -232,8 +238,7 @@ def make_train(cfg: config_lib.Config, env=None):
     def train_step(ts: TrainState, _):
         learning = ts.env_steps >= warm
         ts, em = env_step(ts, learning)
-        zeros = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), jax.eval_shape(lambda t: updates(t)[1], ts))
-        ts, um = jax.lax.cond(learning, updates, lambda t: (t, zeros), ts)
+        ts, um = jax.lax.cond(learning, updates, no_updates, ts)
         return ts, (em, um, learning)
 
     def init(key) -> TrainState:

@@ -17,7 +17,8 @@ import numpy as np
 import yaml
 from flax import struct
 
-METHODS = ("smm", "sac")
+METHODS = ("smm", "sac", "count", "pseudocount", "icm")
+BONUSES = ("none", "count", "pseudocount", "icm")
 DENSITIES = ("histogram", "vae")
 HISTORY_SAMPLING = ("uniform", "exponential", "last")
 
@@ -83,6 +84,19 @@ class DensityConfig:
 
 
 @struct.dataclass
+class BonusConfig:
+    """The baselines' exploration bonus, added to the reward as coeff * bonus (method presets set it)."""
+    kind: str = static("none")                       # none | count | pseudocount | icm
+    coeff: float = 1.0
+    pg_scale: float = 1.0                            # pseudocount: c in N = 1/(exp(c/sqrt(n) PG) - 1)
+    pg_decay: bool = static(False)                   # pseudocount: scale c/sqrt(n) (True) or c
+    icm_hidden: tuple = static((128, 128))
+    icm_embed: int = static(64)
+    icm_learning_rate: float = 1e-3
+    icm_forward_weight: float = 0.2
+
+
+@struct.dataclass
 class TrainConfig:
     total_env_steps: int = static(100_000)
     num_envs: int = static(8)
@@ -101,6 +115,7 @@ class Config:
     sac: SACConfig = SACConfig()
     smm: SMMConfig = SMMConfig()
     density: DensityConfig = DensityConfig()
+    bonus: BonusConfig = BonusConfig()
     train: TrainConfig = TrainConfig()
 
 
@@ -118,11 +133,19 @@ ENV_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 # What each method means on the shared trainer.
+_SAC = {"smm.num_skills": 1, "smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
+        "smm.latent_entropy_coeff": 0.0}
 METHOD_DEFAULTS: dict[str, dict[str, Any]] = {
     "smm": {},
-    "sac": {"smm.num_skills": 1, "smm.state_entropy_coeff": 0.0,
-            "smm.latent_conditional_entropy_coeff": 0.0, "smm.latent_entropy_coeff": 0.0},
+    "sac": _SAC,
+    # the baselines: SAC plus a bonus (the released code used c = 10 for counts)
+    "count": {**_SAC, "bonus.kind": "count", "bonus.coeff": 10.0},
+    "pseudocount": {**_SAC, "bonus.kind": "pseudocount", "bonus.coeff": 10.0, "density.kind": "vae"},
+    "icm": {**_SAC, "bonus.kind": "icm", "bonus.coeff": 1.0},
 }
+
+
+SECTIONS = ("sac", "smm", "density", "bonus", "train")
 
 
 def default_config(env: str = "point_star", method: str = "smm") -> Config:
@@ -144,7 +167,7 @@ def _choice(field: str, value, allowed) -> str:
 def keys(cfg: Config) -> list[str]:
     """All dotted keys of ``cfg`` (env options included)."""
     out = ["method"]
-    for section in ("sac", "smm", "density", "train"):
+    for section in SECTIONS:
         out += [f"{section}.{f.name}" for f in dataclasses.fields(getattr(cfg, section))]
     out += ["env.name"] + [f"env.{k}" for k in _env_options(cfg.env.name)]
     return out
@@ -231,7 +254,7 @@ def to_dict(cfg: Config) -> dict[str, Any]:
     """A flat {dotted key: plain value} view, for saving and for ``from_dict``."""
     out: dict[str, Any] = {"method": cfg.method, "env.name": cfg.env.name}
     out.update({f"env.{k}": v for k, v in cfg.env.options})
-    for section in ("sac", "smm", "density", "train"):
+    for section in SECTIONS:
         sub = getattr(cfg, section)
         for f in dataclasses.fields(sub):
             v = getattr(sub, f.name)
@@ -279,6 +302,7 @@ def validate(cfg: Config) -> Config:
     need(t.batch_size <= t.buffer_capacity, "train.batch_size",
          f"<= train.buffer_capacity={t.buffer_capacity} (got {t.batch_size})")
     need(q.kind in DENSITIES, "density.kind", "one of " + ", ".join(DENSITIES))
+    need(cfg.bonus.kind in BONUSES, "bonus.kind", "one of " + ", ".join(BONUSES))
     need(q.bin_width > 0, "density.bin_width", f"> 0 (got {q.bin_width})")
     need(d.history_size >= 0, "smm.history_size", f"an integer >= 0 (got {d.history_size})")
     need(d.history_every_epochs >= 1, "smm.history_every_epochs", "an integer >= 1")
@@ -292,7 +316,8 @@ def validate(cfg: Config) -> Config:
     need(len(d.disc_hidden) >= 1 and all(int(h) >= 1 for h in d.disc_hidden), "smm.disc_hidden",
          "a list of positive sizes")
     for section, names in (("sac", ("learning_rate", "alpha_learning_rate", "init_alpha")),
-                           ("smm", ("disc_learning_rate",)), ("density", ("vae_learning_rate",))):
+                           ("smm", ("disc_learning_rate",)), ("density", ("vae_learning_rate",)),
+                           ("bonus", ("icm_learning_rate",))):
         for name in names:
             v = getattr(getattr(cfg, section), name)
             if _concrete(v):

@@ -27,8 +27,9 @@ from flax import struct
 from smm_jax import config as config_lib
 from smm_jax import replay
 from smm_jax.density import histogram, vae
+from smm_jax.icm import make_icm
 from smm_jax.networks import MLP
-from smm_jax.rewards import smm_reward
+from smm_jax.rewards import count_bonus, pseudocount_bonus, smm_reward
 from smm_jax.sac import Batch, SACState, make_sac
 
 
@@ -43,6 +44,8 @@ class TrainState:
     disc: Any                # d(z|s) params (None when K = 1)
     disc_opt: Any
     vae: Any                 # VAE density state (None for the histogram)
+    icm: Any                 # ICM baseline state (None unless bonus.kind = icm)
+    z_logits: jax.Array      # (K,) p(z) that new episodes draw z from (uniform; test-time posterior)
     visits: histogram.Histogram   # per-skill counts of every collected state (= q for histogram)
     buffer: replay.Buffer
     history: Any             # (H, ...) stacked policy snapshots (None when H = 0)
@@ -113,6 +116,10 @@ def make_train(cfg: config_lib.Config, env=None):
     if q.kind == "vae":
         vae_init, vae_update, vae_log_prob = vae.make(grid, K, q.vae_hidden, q.vae_code, q.vae_beta,
                                                       q.vae_learning_rate)
+    bc = cfg.bonus
+    if bc.kind == "icm":
+        icm = make_icm(obs_size, act_size, bc.icm_hidden, bc.icm_embed, bc.icm_learning_rate,
+                       bc.icm_forward_weight)
 
     def where_done(done, x, y):
         d = jnp.reshape(done, done.shape + (1,) * (x.ndim - done.ndim))
@@ -176,7 +183,7 @@ def make_train(cfg: config_lib.Config, env=None):
             obs=where_done(done_b, ts.first_state.obs, s2),
             done=jnp.zeros_like(done),
             info=dict(nstate.info, steps=jnp.where(done_b, 0.0, nstate.info["steps"])))
-        z = jnp.where(done_b, jax.random.randint(k_z, (N,), 0, K), ts.z)
+        z = jnp.where(done_b, jax.random.categorical(k_z, ts.z_logits, shape=(N,)), ts.z)
         actor = jnp.where(done_b, draw_actor(k_actor, ts.history_count), ts.actor)
         ts = ts.replace(env_state=reset, z=z, actor=actor, ep_return=jnp.where(done_b, 0.0, ep_return),
                         buffer=buffer, visits=visits, env_steps=ts.env_steps + N, rng=rng)
@@ -195,11 +202,28 @@ def make_train(cfg: config_lib.Config, env=None):
         m = {}
         vae_state = ts.vae
         if q.kind == "vae":
+            log_q_before = vae_log_prob(ts.vae, b["s2"], b["z"])
             vae_state, vm = vae_update(ts.vae, b["s2"], b["z"], k_vae)
             m.update(vm)
             log_q = vae_log_prob(vae_state, b["s2"], b["z"])
         else:
             log_q = histogram.log_prob(ts.visits, b["s2"], b["z"], q.count_floor)
+        icm_state = ts.icm
+        if bc.kind == "count":
+            bonus = count_bonus(histogram.marginal_count(ts.visits, b["s2"]))
+        elif bc.kind == "pseudocount":
+            n = ts.env_steps.astype(jnp.float32)
+            if q.kind == "vae":   # prediction gain of the VAE step just taken on this batch
+                before, after = log_q_before, log_q
+            else:                 # the histogram's gain from one more visit to s, in closed form
+                count = jnp.maximum(histogram.marginal_count(ts.visits, b["s2"]), q.count_floor)
+                before, after = jnp.log(count / n), jnp.log((count + 1.0) / (n + 1.0))
+            scale = bc.pg_scale / jnp.sqrt(n) if bc.pg_decay else bc.pg_scale
+            bonus = pseudocount_bonus(before, after, scale)
+        elif bc.kind == "icm":
+            bonus = icm.bonus(ts.icm, b["s"], b["a"], b["s2"])
+            icm_state, im = icm.update(ts.icm, b["s"], b["a"], b["s2"])
+            m.update(im)
         disc, disc_opt_state = ts.disc, ts.disc_opt
         if K > 1:
             def disc_loss(p):
@@ -216,13 +240,16 @@ def make_train(cfg: config_lib.Config, env=None):
             m["disc_loss"] = jnp.zeros(())
             m["disc_accuracy"] = jnp.ones(())
         r, terms = smm_reward(b["r_env"], log_q, log_d, log_pz, c)
+        if bc.kind != "none":
+            terms["reward_bonus"] = bc.coeff * bonus
+            r = r + terms["reward_bonus"]
         m.update({k: jnp.mean(v) for k, v in terms.items()})
         m["reward"] = jnp.mean(r)
         m["log_q"] = jnp.mean(log_q)
         batch = Batch(b["s"], jax.nn.one_hot(b["z"], K), b["a"], r, b["s2"], b["done"])
         sac_state, sm = sac.update(ts.sac, batch, k_sac)
         m.update(sm)
-        return ts.replace(sac=sac_state, disc=disc, disc_opt=disc_opt_state, vae=vae_state), m
+        return ts.replace(sac=sac_state, disc=disc, disc_opt=disc_opt_state, vae=vae_state, icm=icm_state), m
 
     def no_updates(ts: TrainState):
         shapes = jax.eval_shape(lambda t: update(t, jax.random.split(t.rng)[0])[1], ts)
@@ -243,7 +270,7 @@ def make_train(cfg: config_lib.Config, env=None):
 
     def init(key) -> TrainState:
         key = _raw_key(key)
-        k_env, k_sac, k_disc, k_vae, k_z, k_rest = jax.random.split(key, 6)
+        k_env, k_sac, k_disc, k_vae, k_z, k_icm, k_rest = jax.random.split(key, 7)
         env_state = v_reset(jax.random.split(k_env, N))
         sac_state = sac.init(k_sac)
         if K > 1:
@@ -261,6 +288,7 @@ def make_train(cfg: config_lib.Config, env=None):
             env_state=env_state, first_state=env_state, z=jax.random.randint(k_z, (N,), 0, K),
             actor=jnp.full((N,), H, jnp.int32), ep_return=jnp.zeros(N), sac=sac_state, disc=disc,
             disc_opt=disc_state, vae=vae_init(k_vae) if q.kind == "vae" else None,
+            icm=icm.init(k_icm) if bc.kind == "icm" else None, z_logits=jnp.zeros(K),
             visits=histogram.init(K, grid), buffer=replay.init(example, capacity), history=history,
             history_count=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32),
             epoch=jnp.zeros((), jnp.int32), rng=k_rest)
@@ -283,7 +311,8 @@ def make_train(cfg: config_lib.Config, env=None):
             "r_env": jnp.mean(em["r_env"]),
         })
         losses = jnp.stack([metrics[k] for k in ("critic_loss", "actor_loss", "alpha_loss", "disc_loss")]
-                           + ([metrics["vae_loss"]] if q.kind == "vae" else []))
+                           + ([metrics["vae_loss"]] if q.kind == "vae" else [])
+                           + ([metrics["icm_loss"]] if bc.kind == "icm" else []))
         metrics["nonfinite"] = ~jnp.all(jnp.isfinite(losses))
         if H > 0:
             take = ts.epoch % c.history_every_epochs == 0

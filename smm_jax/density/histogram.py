@@ -70,6 +70,11 @@ def log_prob(h: Histogram, s: jax.Array, z: jax.Array, floor=1.0) -> jax.Array:
     return jnp.log(jnp.maximum(count, floor)) - jnp.log(jnp.maximum(total, floor))
 
 
+def marginal_count(h: Histogram, s: jax.Array) -> jax.Array:
+    """N(s): visits of the bin of s summed over all skills (the count baseline's N)."""
+    return jnp.sum(h.counts, axis=0)[bin_index(h.grid, s)]
+
+
 def visits(h: Histogram) -> jax.Array:
     """Counts as (K, *grid.shape), for heatmaps."""
     return h.counts.reshape((h.counts.shape[0],) + h.grid.shape)

@@ -14,7 +14,9 @@ the mixture fictitious play averages (paper, App. A). For each group:
   * ``entropy``: entropy (nats) of the visited-state histogram on the grid (the "state entropy of
     visited xy" for the star mazes, whose grid is xy);
   * ``episode_return``: mean env return of an episode;
-  * ``xy``: (episodes, T, 2) the first two grid axes of each step, for drawing trajectories.
+  * ``xy``: (episodes, T, 2) the first two grid axes of each step, for drawing trajectories;
+  * star mazes also: ``hall_visits`` (fraction of visits in the centre and in each hall),
+    ``tv_to_target`` and ``kl_to_target`` (total variation and KL(visits || p*) on the grid).
 """
 from __future__ import annotations
 
@@ -35,6 +37,42 @@ def entropy(counts: jax.Array) -> jax.Array:
     c = jnp.ravel(counts).astype(jnp.float32)
     p = c / jnp.maximum(jnp.sum(c), 1e-12)
     return -jnp.sum(jnp.where(p > 0, p * jnp.log(jnp.where(p > 0, p, 1.0)), 0.0))
+
+
+def cell_centres(grid) -> jax.Array:
+    """(num_bins, len(axes)) centre of every grid cell, in flat bin order."""
+    idx = jnp.stack(jnp.unravel_index(jnp.arange(grid.num_bins), grid.shape), -1)
+    return jnp.asarray(grid.low) + (idx + 0.5) * grid.bin_width
+
+
+def target_distribution(cfg, env, grid):
+    """p*(s) on the grid, ∝ exp(c_rl * reward_scale * r_env(s)) over the free cells of a star
+    maze (cells whose centre lies in a wall get 0); None for envs without a maze."""
+    star = getattr(env, "star", None)
+    if star is None:
+        return None
+    xy = cell_centres(grid)[:, :2]
+    log_p = cfg.smm.rl_coeff * cfg.smm.reward_scale * star.r_goal(xy)
+    w = jnp.where(star.free(xy), jnp.exp(log_p - jnp.max(log_p)), 0.0)
+    return w / jnp.sum(w)
+
+
+def distances_to_target(counts, p_star):
+    """Total variation and KL(visits || p*) of the visit histogram (cells with p* = 0 ignored)."""
+    c = jnp.ravel(counts).astype(jnp.float32)
+    p = c / jnp.maximum(jnp.sum(c), 1e-12)
+    tv = 0.5 * jnp.sum(jnp.abs(p - p_star))
+    ok = (p > 0) & (p_star > 0)
+    kl = jnp.sum(jnp.where(ok, p * (jnp.log(jnp.where(ok, p, 1.0)) - jnp.log(jnp.where(ok, p_star, 1.0))), 0.0))
+    return tv, kl
+
+
+def hall_fractions(counts, env, grid):
+    """Fraction of visits in the centre (index 0) and in each hall (1..num_halls), for star mazes."""
+    hall = env.star.hall_index(cell_centres(grid)[:, :2])                # -1 centre, else the hall
+    c = jnp.ravel(counts).astype(jnp.float32)
+    frac = jnp.zeros(env.star.num_halls + 1).at[hall + 1].add(c)
+    return frac / jnp.maximum(jnp.sum(c), 1e-12)
 
 
 def make_rollout(cfg, env, horizon: int | None = None):
@@ -75,6 +113,7 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
     num_goals = int(env.num_goals)
     rollout = make_rollout(cfg, env, horizon)
     names = groups(K)
+    p_star = target_distribution(cfg, env, grid)
 
     def evaluate(policy, history, history_count, key):
         k_mix, k_hist_z, k_slot, k_roll = jax.random.split(key, 4)
@@ -105,7 +144,11 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
         xy_axes = jnp.asarray(grid.axes[:2])
         out = {}
         for g, name in enumerate(names):
-            out[name] = {
+            extra = {}
+            if p_star is not None:
+                extra["tv_to_target"], extra["kl_to_target"] = distances_to_target(counts[g], p_star)
+                extra["hall_visits"] = hall_fractions(counts[g], env, grid)
+            out[name] = {**extra,
                 "visits": counts[g].reshape(grid.shape),
                 "coverage": coverage[g],
                 "goals_reached": jnp.sum(coverage[g] > 0),

@@ -4,8 +4,9 @@ One *step* acts in all ``num_envs`` envs at once, stores the transitions, counts
 the visitation histogram and then does ``updates_per_step`` gradient updates, each: sample a batch
 -> VAE step (if q is the VAE) -> discriminator step -> pseudo-reward -> SAC step. An *epoch* is a
 ``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. The first ``learning_starts`` env
-steps (at least one batch) act uniformly at random and do no updates; they are part of the first
-epoch(s), so one scan body (and one compilation of the env step) serves the whole run.
+steps act uniformly at random, and updates start once that many (and at least one batch) are
+stored; this warm-up is part of the first epoch(s), so one scan body (and one compilation of the
+env step) serves the whole run.
 
 The returned ``train`` also carries ``train.init(key)``, ``train.epoch(state)`` and
 ``train.num_epochs``, so a caller can run epoch by epoch (progress, checkpoints) with one compiled
@@ -144,7 +145,7 @@ def make_train(cfg: config_lib.Config, env=None):
         return jnp.where(use, slot, H).astype(jnp.int32)
 
     def act(ts: TrainState, key, learning):
-        """pi(a|s,z) of each env's acting policy; uniform random actions before learning starts."""
+        """pi(a|s,z) of each env's acting policy; uniform random actions before learning_starts."""
         obs = ts.env_state.obs
         k_pi, k_rand = jax.random.split(key)
         z1 = jax.nn.one_hot(ts.z, K)
@@ -264,7 +265,7 @@ def make_train(cfg: config_lib.Config, env=None):
 
     def train_step(ts: TrainState, _):
         learning = ts.env_steps >= warm
-        ts, em = env_step(ts, learning)
+        ts, em = env_step(ts, ts.env_steps >= t.learning_starts)
         ts, um = jax.lax.cond(learning, updates, no_updates, ts)
         return ts, (em, um, learning)
 

@@ -113,17 +113,9 @@ def test_two_state_smm_reaches_uniform_and_sac_stays_at_the_random_marginal():
 
 
 @pytest.mark.slow
-def test_point_star_smm_mixture_covers_more_of_the_maze_than_sac():
+def test_point_star_smm_mixture_covers_more_of_the_maze_than_sac(point_star_runs):
     """Same env steps and seeds: SMM (K = 4) visits many more distinct xy bins than SAC."""
-    env = envs.make("point_star")
-    keys = jax.random.split(jax.random.key(0), 3)
-    bins = {}
-    for method, k in (("smm", 4), ("sac", 1)):
-        cfg = override(default_config("point_star", method), {
-            "smm.num_skills": k, "train.total_env_steps": 15_000, "train.num_envs": 8,
-            "train.updates_per_step": 2, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)})
-        ts, _ = jax.jit(jax.vmap(make_train(cfg, env)))(keys)
-        bins[method] = (np.asarray(ts.visits.counts).sum(1) > 0).sum(-1)   # per seed
+    bins = {method: (np.asarray(ts.visits.counts).sum(1) > 0).sum(-1) for method, (ts, _) in point_star_runs.items()}
     print(f"distinct 0.5 m bins visited per seed: SMM K=4 {bins['smm']}, SAC {bins['sac']}")
-    # measured (seed key 0, 2 CPU cores): SMM 100/120/111, SAC 62/59/57
-    assert bins["smm"].min() > 1.4 * bins["sac"].max()
+    # measured (keys from key 0, 2 CPU cores): SMM 144/199/151, SAC 53/58/64
+    assert bins["smm"].min() > 1.8 * bins["sac"].max()

@@ -117,3 +117,26 @@ def test_stack_rejects_static_fields():
     assert st.sac.learning_rate.shape == (2,) and st.smm.reward_scale.shape == (2,)
     with pytest.raises(ConfigError, match="static"):
         stack(cfg, {"smm.num_skills": [1, 2]})
+
+
+def test_target_distribution_and_distances_on_the_star_grid():
+    import envs
+    from smm_jax.evaluate import distances_to_target, hall_fractions, target_distribution
+    from smm_jax.train import grid_of
+
+    cfg = default_config("point_star")
+    env = envs.make("point_star")
+    grid = grid_of(cfg, env)
+    p = np.asarray(target_distribution(cfg, env, grid))
+    assert p.sum() == pytest.approx(1.0, rel=1e-5)
+    # goal cells are exp(reward_scale * 1/3) times likelier than other free cells; walls get 0
+    assert p.max() / p[p > 0].min() == pytest.approx(np.exp(10.0 / 3), rel=1e-4)
+    tv, kl = distances_to_target(jnp.asarray(p), jnp.asarray(p))
+    assert float(tv) < 1e-6 and abs(float(kl)) < 1e-6
+    one = np.zeros_like(p)
+    one[np.argmax(p)] = 5.0                      # all visits in one goal cell
+    tv, kl = distances_to_target(jnp.asarray(one), jnp.asarray(p))
+    assert float(tv) == pytest.approx(1 - p.max(), rel=1e-5) and float(kl) == pytest.approx(-np.log(p.max()), rel=1e-5)
+    fr = np.asarray(hall_fractions(jnp.asarray(p), env, grid))
+    assert fr.shape == (4,) and fr.sum() == pytest.approx(1.0, rel=1e-5)
+    np.testing.assert_allclose(fr[1:], fr[1], rtol=0.05)    # the three halls are alike

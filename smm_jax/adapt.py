@@ -1,0 +1,69 @@
+"""Test-time adaptation of a trained mixture to a new sparse reward (paper section 4, Question 3).
+
+(a) ``pz_posterior``: the p(z) posterior from per-skill success counts (as the released code's
+    update_p_z_prior), so new episodes favour the skills that reached the new goal.
+(b) ``make_finetune``: fine-tunes a trained agent on the sparse reward of one goal, 1(s in goal g),
+    for a number of episodes with SAC's reward only (no state entropy, no discriminator term, no
+    bonus), an empty replay buffer and z drawn from the given p(z); returns the episode of the
+    first success. Pure: the whole fine-tuning is one scan of the trainer's epochs.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from smm_jax import config as config_lib
+
+
+def pz_posterior(successes, trials, prior_logits=None):
+    """log p(z|success) ∝ log p(z) + log E[success rate of z] with a Beta(1, 1) prior per skill."""
+    successes, trials = jnp.asarray(successes, jnp.float32), jnp.asarray(trials, jnp.float32)
+    prior = jnp.zeros_like(successes) if prior_logits is None else jnp.asarray(prior_logits)
+    logits = jax.nn.log_softmax(prior) + jnp.log((successes + 1.0) / (trials + 2.0))
+    return jax.nn.log_softmax(logits)
+
+
+def finetune_config(cfg: config_lib.Config, goal: int, episodes: int, num_envs: int = 1,
+                    episode_length: int | None = None) -> config_lib.Config:
+    """cfg for fine-tuning on goal ``goal`` alone: p*(s) puts all mass on that goal."""
+    import envs  # noqa: PLC0415
+
+    num_goals = envs.make(cfg.env.name, **cfg.env.kwargs()).num_goals
+    if not 0 <= goal < num_goals:
+        raise config_lib.ConfigError(f"goal must be in [0, {num_goals}) for {cfg.env.name}; got {goal}")
+    T = episode_length or envs.make(cfg.env.name, **cfg.env.kwargs()).default_episode_length
+    probs = [1.0 if i == goal else 0.0 for i in range(num_goals)]
+    return config_lib.override(cfg, {
+        "env.goal_probs": probs, "smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
+        "smm.latent_entropy_coeff": 0.0, "bonus.kind": "none", "smm.history_prob": 0.0,
+        "train.num_envs": num_envs, "train.steps_per_epoch": num_envs * T,
+        "train.total_env_steps": episodes * num_envs * T,
+        "train.learning_starts": 0,          # the trained policy acts from the first step
+        "train.batch_size": min(cfg.train.batch_size, num_envs * T)})
+
+
+def make_finetune(cfg: config_lib.Config, goal: int, episodes: int, num_envs: int = 1):
+    """``finetune(trained, z_logits, key) -> (state, first_success, metrics)``.
+
+    ``trained`` is a TrainState of ``cfg``'s trainer; ``first_success`` is the number of episodes
+    (per env) run until goal ``goal`` was first entered (1 = in the first episode), or
+    ``episodes + 1`` if it never was within the budget."""
+    from smm_jax.train import make_train  # noqa: PLC0415
+
+    ft_cfg = finetune_config(cfg, goal, episodes, num_envs)
+    train = make_train(ft_cfg)
+
+    def finetune(trained, z_logits, key):
+        ts = train.init(key)
+        ts = ts.replace(sac=trained.sac, disc=trained.disc, disc_opt=trained.disc_opt,
+                        history=trained.history, history_count=trained.history_count,
+                        z_logits=jnp.asarray(z_logits, jnp.float32))
+        # the first episodes' skills were drawn from the uniform p(z) at init: redraw them
+        ts = ts.replace(z=jax.random.categorical(jax.random.fold_in(key, 1), ts.z_logits, shape=ts.z.shape))
+        ts, m = jax.lax.scan(lambda s, _: train.epoch(s), ts, None, length=train.num_epochs)
+        hit = m["goal_hits"][:, goal] > 0
+        first = jnp.where(jnp.any(hit), jnp.argmax(hit) + 1, episodes + 1)
+        return ts, first, m
+
+    finetune.config, finetune.train = ft_cfg, train
+    return finetune

@@ -1,0 +1,71 @@
+"""Fig. 6b (App. C.4): ant_star, epochs (1 epoch = 5k env steps) until any goal is first reached vs hall length.
+
+SAC vs SMM (K=1, which differs from SAC only in the state-entropy coefficient, so both run as one
+program per setting), 500-step episodes; plus a 750-step horizon at the shortest hall length, where
+the paper reports SAC needs ~700 epochs (and fails for longer halls).
+"""
+from __future__ import annotations
+
+from experiments import common
+from experiments.hall_length import SAC, time_to_goal_plot, time_to_goal_table
+from smm_jax import default_config, override
+
+SCALES = {
+    "smoke": {"lengths": (3.0,), "epochs": 2, "steps_per_epoch": 1000, "num_envs": 8, "updates": 1,
+              "hidden": (32, 32), "learning_starts": 500, "long_horizon": False},
+    # 50 envs x 5 updates per step (0.1 updates per env step) keeps an epoch ~100 sequential steps
+    "paper": {"lengths": (3.0, 5.0), "epochs": 100, "steps_per_epoch": 5000, "num_envs": 50,
+              "updates": 5, "hidden": (300, 300), "learning_starts": 5000, "long_horizon": True},
+}
+SEEDS = {"smoke": 2, "paper": 20}
+METHODS = {"SAC": SAC, "SMM K=1": {}}
+
+
+def main(argv=None):
+    args = common.parse_args("ant", __doc__, argv, SEEDS)
+    scale = SCALES[args.scale]
+    epochs = args.epochs or scale["epochs"]
+    xs = scale["lengths"]
+    h = list(scale["hidden"])
+    base = override(default_config("ant_star", "smm"), {
+        "smm.num_skills": 1, "train.steps_per_epoch": scale["steps_per_epoch"],
+        "train.total_env_steps": scale["steps_per_epoch"] * epochs, "train.num_envs": scale["num_envs"],
+        "train.updates_per_step": scale["updates"], "train.learning_starts": scale["learning_starts"],
+        "sac.hidden": h, "smm.disc_hidden": h})
+    groups = {"500-step episodes": ({"env.episode_length": 500}, {f"{k}, T=500": v for k, v in METHODS.items()})}
+    if scale["long_horizon"]:
+        groups["750-step episodes"] = ({"env.episode_length": 750, "only": [xs[0]]},
+                                       {f"{k}, T=750": v for k, v in METHODS.items()})
+    rep = common.Report(
+        args, "Fig. 6b: ant_star, epochs to reach any goal vs hall length",
+        "SMM solves 3-D (Ant) navigation much faster than SAC; with 750-step episodes SAC solves hall "
+        "length 3 after ~700 epochs but fails for longer halls, while SMM solves all hall lengths with "
+        "either horizon; state entropy matters most for the Ant.",
+        f"ant_star (maze scaled for the Ant: hall width 3, centre radius 4, goal radius 1), 3 halls, p* "
+        f"uniform on the 3 goals, hall lengths {list(xs)}, {epochs} epochs of {scale['steps_per_epoch']} "
+        f"env steps ({scale['num_envs']} envs, {scale['updates']} updates per step, nets {h}, reward "
+        f"scale {base.smm.reward_scale:g}, {scale['learning_starts']} warm-up steps); 'reached' = any "
+        "goal region entered by the torso during training.")
+
+    def write(results, partial):
+        header, rows = time_to_goal_table(results, xs, "hall length", epochs)
+        rep.write(header, rows, notes=[common.budget_note(epochs),
+                                       f"1 epoch = {scale['steps_per_epoch']} env steps at this scale"],
+                  partial=partial)
+        if results:
+            time_to_goal_plot(results, xs, "hall length", epochs, rep.png,
+                              f"ant_star ({args.scale} scale, {args.seeds} seeds, 95% CI)")
+
+    def build(x, static):
+        return override(base, {"env.hall_length": float(x), **static})
+
+    def summarize(m, cfg):
+        return common.censored_summary(common.epochs_to_goal(m["goal_hits"]), epochs)
+
+    common.sweep(rep, xs, groups, build, summarize, write, args.seeds, args.compile_workers)
+    print(rep.md)
+    return rep.md
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,90 @@
+"""Fig. 2a: point_star with p* on one hallway's goal; epochs until that goal is first reached vs hall length.
+
+SAC, SMM K=1 and SMM K=4 get the same env steps per run (1 epoch = 1k env steps). Groups per hall
+length: {SAC, SMM K=1} (same program: they differ only in SMM coefficients) and {SMM K=4}.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from experiments import common
+from smm_jax import default_config, override
+
+SCALES = {
+    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64)},   # 1 length: compiles dominate
+    "paper": {"lengths": (5.0, 10.0, 15.0, 20.0), "epochs": 100, "hidden": (300, 300)},
+}
+SEEDS = {"smoke": 2, "paper": 20}
+SAC = {"smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
+       "smm.latent_entropy_coeff": 0.0}
+GROUPS = {
+    "K=1": ({"smm.num_skills": 1}, {"SAC": SAC, "SMM K=1": {}}),
+    "K=4": ({"smm.num_skills": 4}, {"SMM K=4": {}}),
+}
+TARGET_GOAL = 0   # goal_probs = (1, 0, 0): all of p*'s mass on hall 0's goal
+
+
+def base_config(scale: dict, epochs: int, num_halls: int = 3, goal_probs=None):
+    h = list(scale["hidden"])
+    return override(default_config("point_star", "smm"), {
+        "env.num_halls": num_halls,
+        "env.goal_probs": list(goal_probs) if goal_probs is not None else [1.0] + [0.0] * (num_halls - 1),
+        "train.steps_per_epoch": 1000, "train.total_env_steps": 1000 * epochs, "train.num_envs": 8,
+        "sac.hidden": h, "smm.disc_hidden": h})
+
+
+def time_to_goal_table(results, xs, xname: str, budget: int):
+    """Rows (method, x, reached, median, mean [CI]) and the header, from censored summaries."""
+    header = ["method", xname, "reached", "median epochs to goal", "mean epochs to goal [95% CI]"]
+    rows = [[label, f"{x:g}", *common.fmt_censored(by_x[x])]
+            for label, by_x in results.items() for x in xs if x in by_x]
+    return header, rows
+
+
+def time_to_goal_plot(results, xs, xlabel: str, budget: int, path, title: str):
+    fig, (ax,) = common.figure()
+    for label, by_x in results.items():
+        x = [v for v in xs if v in by_x]
+        common.censored_plot(ax, x, [by_x[v] for v in x], label, budget)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("epochs to first reach the goal")
+    ax.legend(fontsize=8)
+    common.save(fig, path, title)
+
+
+def main(argv=None):
+    args = common.parse_args("hall_length", __doc__, argv, SEEDS)
+    scale = SCALES[args.scale]
+    epochs = args.epochs or scale["epochs"]
+    xs = scale["lengths"]
+    base = base_config(scale, epochs)
+    rep = common.Report(
+        args, "Fig. 2a: epochs to reach the goal hallway vs hall length (point_star)",
+        "only SMM solves the task with long hallways, and mixtures of policies (K=4) solve it faster "
+        "than a single policy (5 seeds, 50% CIs in the paper).",
+        f"point_star, 3 halls, goal_probs (1, 0, 0) (p* on hall 0's goal), hall lengths {list(xs)}, "
+        f"{epochs} epochs of 1000 env steps ({base.train.num_envs} envs, {base.train.updates_per_step} "
+        f"updates per step, nets {list(base.sac.hidden)}, reward scale {base.smm.reward_scale:g}, "
+        f"{base.train.learning_starts} warm-up steps of random actions); 'reached' = hall 0's goal "
+        "region was entered at least once during training.")
+
+    def write(results, partial):
+        header, rows = time_to_goal_table(results, xs, "hall length", epochs)
+        rep.write(header, rows, notes=[common.budget_note(epochs)], partial=partial)
+        if results:
+            time_to_goal_plot(results, xs, "hall length", epochs, rep.png,
+                              f"point_star, one goal hall ({args.scale} scale, {args.seeds} seeds, 95% CI)")
+
+    def build(x, static):
+        return override(base, {"env.hall_length": float(x), **static})
+
+    def summarize(m, cfg):
+        return common.censored_summary(common.epochs_to_goal(m["goal_hits"], [TARGET_GOAL]), epochs)
+
+    common.sweep(rep, xs, GROUPS, build, summarize, write, args.seeds, args.compile_workers)
+    print(rep.md)
+    return rep.md
+
+
+if __name__ == "__main__":
+    main()

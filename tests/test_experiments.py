@@ -1,0 +1,72 @@
+"""Each paper-figure experiment at smoke scale: a well-formed table (header, a row per method and
+setting, run details) and a non-empty PNG, written to a temporary folder.
+
+The five scripts run as ``python -m experiments.NAME --scale smoke --out DIR`` subprocesses, two at a
+time (their time is mostly single-threaded XLA compilation: ~20-40 s per program, 10 programs; the
+runs themselves take seconds). Measured: 7m43 wall / 5m17 CPU on 2 shared cores under load ~6;
+about 3 min on 2 idle cores.
+"""
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+WORKERS = [["hall_length", "ablation"], ["ant", "two_state", "num_halls"]]
+
+# name -> (table header start, [(method, setting) rows expected at smoke scale])
+EXPECTED = {
+    "two_state": ("| method | final P(A) [95% CI] |", [("SMM (K=1)", None), ("SAC", None)]),
+    "hall_length": ("| method | hall length | reached |",
+                    [(m, "5") for m in ("SAC", "SMM K=1", "SMM K=4")]),
+    "num_halls": ("| method | halls | fraction of goals visited",
+                  [(m, "3") for m in ("SAC", "SMM K=1", "SMM K=2")]),
+    "ablation": ("| method | hall length | reached |",
+                 [(m, "5") for m in ("SMM K=4", "no state entropy", "no action entropy", "neither", "SAC",
+                                     "SMM K=1")]),
+    "ant": ("| method | hall length | reached |", [("SAC, T=500", "3"), ("SMM K=1, T=500", "3")]),
+}
+
+
+@pytest.fixture(scope="module")
+def smoke_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("experiments")
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+
+    def run(names):
+        done = {}
+        for name in names:
+            p = subprocess.run([sys.executable, "-m", f"experiments.{name}", "--scale", "smoke", "--out", str(out)],
+                               cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+            done[name] = p
+        return done
+
+    results = {}
+    with ThreadPoolExecutor(len(WORKERS)) as pool:
+        for done in pool.map(run, WORKERS):
+            results.update(done)
+    return out, results
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_smoke_run_writes_a_table_and_a_plot(smoke_runs, name):
+    out, results = smoke_runs
+    p = results[name]
+    assert p.returncode == 0, p.stderr[-3000:]
+    md = (out / f"{name}.md").read_text()
+    header, rows = EXPECTED[name]
+    lines = md.splitlines()
+    assert any(line.startswith(header) for line in lines), md
+    for method, setting in rows:
+        prefix = f"| {method} |" + (f" {setting} |" if setting else "")
+        assert sum(line.startswith(prefix) for line in lines) == 1, (prefix, md)
+    assert "PARTIAL" not in md
+    for field in ("smoke scale", "seeds per setting: 2", "env steps:", "wall time:", "machine:",
+                  f"command: `python -m experiments.{name} --scale smoke --out"):
+        assert field in md, field
+    png = out / f"{name}.png"
+    assert png.stat().st_size > 1000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -5,6 +5,7 @@
     cfg = override(default_config("two_state"), {"train.total_env_steps": 20_000})
     state, metrics = jax.jit(make_train(cfg, envs.make("two_state")))(jax.random.key(0))
 """
+import envs  # noqa: F401  (first, so mujoco.mjx's "Failed to import warp" notice stays quiet)
 from smm_jax.config import (ConfigError, Config, default_config, from_dict, override, stack,  # noqa: F401
                             to_dict, validate)
 from smm_jax.train import TrainState, make_env, make_train  # noqa: F401

@@ -1,0 +1,92 @@
+"""Compile time of the trainer and proof that epochs do not retrace.
+
+For each env's default config (SMM K=4, histogram q): trace+lower time and XLA compile time
+(``jax.jit(f).lower(...)`` then ``.compile()``) of ``train.init`` and ``train.epoch`` (the scan of
+the full train step: act, env step, replay add, histogram, updates), and with --whole also of the
+whole ``train(key)`` (a scan over epochs). Then a jitted epoch whose Python body bumps a counter
+each time it is traced runs --epochs epochs: the counter (and jit's cache size) must stay 1.
+
+    python -m benchmarks.compile_time                         # point_star and ant_star
+    python -m benchmarks.compile_time --envs point_star --whole
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import jax  # noqa: E402
+
+from benchmarks.common import record  # noqa: E402
+from smm_jax import default_config, make_train, override  # noqa: E402
+
+
+def lower_compile(fn, *args):
+    t0 = time.perf_counter()
+    lowered = jax.jit(fn).lower(*args)
+    t1 = time.perf_counter()
+    compiled = lowered.compile()
+    t2 = time.perf_counter()
+    return {"lower_s": t1 - t0, "compile_s": t2 - t1, "total_s": t2 - t0}, compiled
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--envs", nargs="+", default=["point_star", "ant_star"])
+    p.add_argument("--epochs", type=int, default=3, help="epochs run to check for retraces")
+    p.add_argument("--steps-per-epoch", type=int, default=1000,
+                   help="env steps per epoch (scan length: does not change compile time, keeps the check short)")
+    p.add_argument("--whole", action="store_true", help="also compile the whole train(key)")
+    a = p.parse_args(argv)
+    res, parts = {}, []
+    for name in a.envs:
+        cfg = default_config(name, "smm")
+        n = cfg.train.num_envs
+        spe = n * max(1, a.steps_per_epoch // n)
+        cfg = override(cfg, {"train.steps_per_epoch": spe, "train.learning_starts": cfg.train.batch_size,
+                             "train.total_env_steps": (a.epochs + 1) * spe})
+        key = jax.random.key(0)
+        t0 = time.perf_counter()
+        train = make_train(cfg)
+        r = {"config": {"num_envs": n, "updates_per_step": cfg.train.updates_per_step,
+                        "hidden": list(cfg.sac.hidden), "num_skills": cfg.smm.num_skills,
+                        "batch_size": cfg.train.batch_size, "steps_per_epoch": spe},
+             "make_train_s": time.perf_counter() - t0}
+        r["init"], init_c = lower_compile(train.init, key)
+        ts = init_c(key)
+        r["epoch"], _ = lower_compile(train.epoch, ts)
+        if a.whole:
+            r["train"], _ = lower_compile(train, key)
+        traces = {"n": 0}
+
+        def counted_epoch(state):
+            traces["n"] += 1            # runs only while tracing
+            return train.epoch(state)
+
+        epoch = jax.jit(counted_epoch)
+        t0 = time.perf_counter()
+        for _ in range(a.epochs):
+            ts, m = epoch(ts)
+        jax.block_until_ready(m)
+        r["retrace_check"] = {"epochs": a.epochs, "traces": traces["n"], "jit_cache_size": epoch._cache_size(),
+                              "seconds": time.perf_counter() - t0, "env_steps_after": int(m["env_steps"])}
+        assert traces["n"] == 1 and epoch._cache_size() == 1, r["retrace_check"]
+        res[name] = r
+        line = (f"{name}: init {r['init']['total_s']:.1f} s (lower {r['init']['lower_s']:.1f} + compile "
+                f"{r['init']['compile_s']:.1f}), epoch {r['epoch']['total_s']:.1f} s (lower {r['epoch']['lower_s']:.1f}"
+                f" + compile {r['epoch']['compile_s']:.1f})")
+        if a.whole:
+            line += f", whole train {r['train']['total_s']:.1f} s"
+        line += f"; {traces['n']} trace in {a.epochs} epochs"
+        print(line, flush=True)
+        parts.append(line)
+    summary = "default SMM K=4 configs: " + "; ".join(parts)
+    record("compile_time", res, summary)
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""Memory of the trainer: the TrainState pytree (per field) and the replay buffer's bytes per
+transition, for the default point_star config and a 1M-env-step run, for 1 seed and 64 vmapped.
+
+Sizes come from jax.eval_shape (nothing allocated), so they hold on any device. With --run (use
+on GPU), each config is also initialised and run for --epochs epochs and the device's
+``memory_stats()`` peak_bytes_in_use is reported (CPU has no memory_stats: reported as null).
+
+    python -m benchmarks.memory                 # CPU: sizes only
+    python -m benchmarks.memory --run           # GPU: plus measured peak device memory
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+from benchmarks.common import record  # noqa: E402
+from smm_jax import default_config, make_train, override  # noqa: E402
+
+
+def nbytes(tree) -> int:
+    return int(sum(np.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(tree)))
+
+
+def peak_bytes():
+    stats = jax.devices()[0].memory_stats()
+    return None if not stats else int(stats.get("peak_bytes_in_use", stats.get("bytes_in_use", 0)))
+
+
+def sizes(train, seeds: int):
+    keys = jax.random.split(jax.random.key(0), seeds)
+    shape = jax.eval_shape(jax.vmap(train.init), keys)
+    fields = {f: nbytes(getattr(shape, f)) for f in shape.__dataclass_fields__}
+    buf = shape.buffer
+    capacity = jax.tree.leaves(buf.data)[0].shape[1]
+    per_transition = {k: nbytes(v) // (seeds * capacity) for k, v in buf.data.items()}
+    return {"seeds": seeds, "train_state_bytes": nbytes(shape), "fields_bytes": fields,
+            "buffer_capacity": capacity, "buffer_bytes_per_transition": sum(per_transition.values()),
+            "buffer_bytes_per_transition_by_field": per_transition,
+            "buffer_share": fields["buffer"] / nbytes(shape)}
+
+
+def measured(label: str, seeds: int, epochs: int):
+    """Peak device bytes of one config, in a fresh process (memory_stats' peak never goes down)."""
+    import json
+    import subprocess
+    out = subprocess.run([sys.executable, "-m", "benchmarks.memory", "--measure", label, str(seeds),
+                          "--epochs", str(epochs)], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parent.parent)
+    lines = [x for x in out.stdout.splitlines() if x.startswith("{")]
+    if out.returncode or not lines:
+        print(out.stderr[-2000:], file=sys.stderr)
+        return None
+    return json.loads(lines[-1])["peak_device_bytes"]
+
+
+def measure_here(train, seeds: int, epochs: int):
+    keys = jax.random.split(jax.random.key(0), seeds)
+    ts = jax.jit(jax.vmap(train.init))(keys)
+    epoch = jax.jit(jax.vmap(train.epoch), donate_argnums=0)
+    for _ in range(epochs):
+        ts, m = epoch(ts)
+    jax.block_until_ready(m)
+    out = peak_bytes()
+    del ts, m
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 64])
+    p.add_argument("--run", action="store_true", help="also run and read memory_stats() peak (GPU)")
+    p.add_argument("--epochs", type=int, default=2)
+    p.add_argument("--measure", nargs=2, metavar=("CONFIG", "SEEDS"), help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    base = default_config("point_star", "smm")
+    configs = {"default": base,
+               "1M_steps": override(base, {"train.total_env_steps": 1_000_000})}
+    if a.measure:      # child process of --run
+        import json
+        cfg = configs[a.measure[0]]
+        cfg = override(cfg, {"train.learning_starts": cfg.train.batch_size})
+        print(json.dumps({"peak_device_bytes": measure_here(make_train(cfg), int(a.measure[1]), a.epochs)}))
+        return None
+    res, parts = {"device": str(jax.devices()[0])}, []
+    for label, cfg in configs.items():
+        train = make_train(cfg)
+        res[label] = {"total_env_steps": cfg.train.total_env_steps, "num_envs": cfg.train.num_envs,
+                      "hidden": list(cfg.sac.hidden), "num_skills": cfg.smm.num_skills, "runs": []}
+        for s in a.seeds:
+            r = sizes(train, s)
+            if a.run:
+                r["peak_device_bytes"] = measured(label, s, a.epochs)
+            res[label]["runs"].append(r)
+            peak = f", peak {r['peak_device_bytes'] / 2**20:.0f} MiB" if r.get("peak_device_bytes") else ""
+            line = (f"{label} S={s}: TrainState {r['train_state_bytes'] / 2**20:.1f} MiB "
+                    f"(buffer {100 * r['buffer_share']:.0f}%, {r['buffer_bytes_per_transition']} B/transition x "
+                    f"{r['buffer_capacity']}){peak}")
+            print(line, flush=True)
+            parts.append(line)
+    summary = "point_star SMM K=4: " + "; ".join(parts)
+    record("memory", res, summary)
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""What the trainer costs around the env: the full trainer with updates switched off
+(train.updates_per_step=0: policy inference, EpisodeWrapper + auto-reset, replay add, histogram
+count, metrics) vs the raw env (jit(scan(vmap(step))), random actions), at N parallel envs.
+
+Both run the same number of vector steps per call; each number is the best of --repeats runs
+after compiling (the trainer's first epoch, which also holds its short random warm-up, is not timed).
+
+    python -m benchmarks.overhead                            # CPU: N = 1, 64, 1024
+    python -m benchmarks.overhead --n 1 64 1024 4096 16384   # GPU
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import jax  # noqa: E402
+
+import envs  # noqa: E402
+from benchmarks.common import record  # noqa: E402
+from benchmarks.env_throughput import measure  # noqa: E402
+from smm_jax import default_config, make_train, override  # noqa: E402
+
+
+def trainer_rate(env_name, env, n, steps, repeats, method):
+    cfg = override(default_config(env_name, method), {
+        "train.num_envs": n, "train.updates_per_step": 0, "train.steps_per_epoch": n * steps,
+        "train.learning_starts": 0, "train.total_env_steps": (repeats + 2) * n * steps})
+    train = make_train(cfg, env)
+    ts = jax.jit(train.init)(jax.random.key(0))
+    t0 = time.perf_counter()
+    epoch = jax.jit(train.epoch).lower(ts).compile()
+    compile_s = time.perf_counter() - t0
+    ts, _ = jax.block_until_ready(epoch(ts))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ts, _ = jax.block_until_ready(epoch(ts))
+        best = min(best, time.perf_counter() - t0)
+    return {"steps_per_s": n * steps / best, "run_s": best, "compile_s": compile_s}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--n", type=int, nargs="+", default=[1, 64, 1024], help="numbers of parallel envs")
+    p.add_argument("--envs", nargs="+", default=["point_star"])
+    p.add_argument("--method", default="smm", help="smm (K=4, histogram) or sac")
+    p.add_argument("--steps", type=int, default=100, help="vector steps per timed call (at least)")
+    p.add_argument("--min-env-steps", type=int, default=8192,
+                   help="at small N, take enough vector steps for this many env steps")
+    p.add_argument("--repeats", type=int, default=3)
+    a = p.parse_args(argv)
+    results, parts = {}, []
+    for name in a.envs:
+        env = envs.make(name)
+        results[name] = []
+        for n in a.n:
+            steps = max(a.steps, -(-a.min_env_steps // n))
+            raw = measure(env, n, steps, a.repeats)
+            tr = trainer_rate(name, env, n, steps, a.repeats, a.method)
+            r = {"n": n, "vector_steps": steps, "raw_env": raw, "trainer_no_updates": tr,
+                 "trainer_vs_raw": tr["steps_per_s"] / raw["steps_per_s"]}
+            results[name].append(r)
+            print(f"{name} N={n:6d} raw {raw['steps_per_s']:10.0f}  trainer {tr['steps_per_s']:10.0f} steps/s "
+                  f"= {r['trainer_vs_raw']:.2f}x raw (compile {tr['compile_s']:.1f} s)", flush=True)
+        parts.append(f"{name} ({a.method}): " + ", ".join(
+            f"N={r['n']} raw {r['raw_env']['steps_per_s']:.0f} / trainer {r['trainer_no_updates']['steps_per_s']:.0f}"
+            f" = {r['trainer_vs_raw']:.2f}x" for r in results[name]))
+    summary = "env steps/s, trainer with updates_per_step=0 vs raw env: " + "; ".join(parts)
+    print(summary)
+    record("overhead", results, summary)
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,80 @@
+"""Seed scaling: jax.vmap of the full trainer (point_star, SMM K=4, histogram q, discriminator d)
+over S seeds as one program. Reports total env steps/s and gradient updates/s over all seeds, the
+per-seed cost (seconds per seed-epoch) and the speed-up over one seed, measured in one process.
+
+Default config of the env (point_star: 8 envs, 2 updates per vector step, 300x300 nets, batch 128)
+with learning_starts = one batch, so every timed epoch (after the first, compiling one) updates.
+
+    python -m benchmarks.seed_scaling                   # CPU: S = 1, 4, 8
+    python -m benchmarks.seed_scaling --seeds 1 8 64    # GPU
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import jax  # noqa: E402
+
+from benchmarks.common import record  # noqa: E402
+from smm_jax import default_config, make_train, override  # noqa: E402
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 4, 8])
+    p.add_argument("--env", default="point_star")
+    p.add_argument("--repeats", type=int, default=2, help="timed epochs after the compiling one")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides (ints/floats)")
+    a = p.parse_args(argv)
+    sets = {}
+    for kv in a.set:
+        k, v = kv.split("=", 1)
+        sets[k] = float(v) if "." in v else int(v)
+    cfg = override(default_config(a.env, "smm"), {"smm.num_skills": 4, "density.kind": "histogram", **sets})
+    cfg = override(cfg, {"train.learning_starts": cfg.train.batch_size,
+                         "train.total_env_steps": (a.repeats + 2) * cfg.train.steps_per_epoch})
+    train = make_train(cfg)
+    spe = cfg.train.steps_per_epoch
+    ups = spe // cfg.train.num_envs * cfg.train.updates_per_step
+    res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
+           "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe,
+           "runs": []}
+    for s in a.seeds:
+        keys = jax.random.split(jax.random.key(0), s)
+        ts = jax.jit(jax.vmap(train.init))(keys)
+        t0 = time.perf_counter()
+        epoch = jax.jit(jax.vmap(train.epoch)).lower(ts).compile()
+        compile_s = time.perf_counter() - t0
+        ts, _ = jax.block_until_ready(epoch(ts))
+        best = float("inf")
+        for _ in range(a.repeats):
+            t0 = time.perf_counter()
+            ts, _ = jax.block_until_ready(epoch(ts))
+            best = min(best, time.perf_counter() - t0)
+        r = {"seeds": s, "env_steps_per_s": s * spe / best, "updates_per_s": s * ups / best,
+             "seconds_per_seed_epoch": best / s, "epoch_s": best, "compile_s": compile_s,
+             "projected_s_for_1M_env_steps_per_seed": 1e6 / (spe / best)}
+        res["runs"].append(r)
+        one = res["runs"][0]
+        r["speedup_vs_first"] = r["env_steps_per_s"] / one["env_steps_per_s"]   # total throughput ratio
+        print(f"S={s:4d} {r['env_steps_per_s']:9.0f} env steps/s {r['updates_per_s']:8.0f} upd/s "
+              f"{r['seconds_per_seed_epoch']:.3f} s/seed-epoch, {r['speedup_vs_first']:.1f}x "
+              f"(compile {compile_s:.1f} s)", flush=True)
+        del ts, epoch
+    base = res["runs"][0]
+    summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_step}/step "
+               f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}: " + ", ".join(
+                   f"S={r['seeds']} {r['env_steps_per_s']:.0f} steps/s ({r['env_steps_per_s'] / base['env_steps_per_s']:.1f}x"
+                   f" S={base['seeds']}, {r['seconds_per_seed_epoch'] * 1000:.0f} ms/seed-epoch, 1M steps each in "
+                   f"{r['projected_s_for_1M_env_steps_per_seed']:.0f} s)" for r in res["runs"]))
+    print(summary)
+    record("seed_scaling", res, summary)
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -23,6 +23,9 @@ import sys
 import time
 from pathlib import Path
 
+# = smm_jax.config.METHODS, spelled out so that `smm-jax --help` need not import jax (tested)
+METHODS = ("smm", "sac", "count", "pseudocount", "icm")
+
 EXIT_USAGE = 2
 EXIT_NONFINITE = 3
 EXIT_INTERRUPTED = 130
@@ -178,15 +181,23 @@ class Runner:
     """init / epoch for ``seeds``: one seed runs unbatched, N seeds as one vmapped program. States
     and metrics of a single seed get a leading axis of 1 on the host side only (``per_seed``)."""
 
-    def __init__(self, train, seeds: list[int]):
+    def __init__(self, train, seeds: list[int], devices=None):
         import jax  # noqa: PLC0415
         import jax.numpy as jnp  # noqa: PLC0415
+
+        from smm_jax import parallel  # noqa: PLC0415
 
         self.train, self.seeds, self.n = train, list(seeds), len(seeds)
         if self.n == 1:
             self.keys = jax.random.key(self.seeds[0])
             self.init = jax.jit(train.init)
             self.epoch = jax.jit(train.epoch)
+        elif devices is not None:       # the seed axis sharded over a device mesh
+            mesh = parallel.seed_mesh(parallel.resolve_devices(devices))
+            parallel.check_seeds(self.n, mesh)
+            self.keys = jax.vmap(jax.random.key)(jnp.asarray(self.seeds, jnp.uint32))
+            self.init = parallel.sharded(train.init, mesh)
+            self.epoch = parallel.sharded(train.epoch, mesh)
         else:
             self.keys = jax.vmap(jax.random.key)(jnp.asarray(self.seeds, jnp.uint32))
             self.init = jax.jit(jax.vmap(train.init))
@@ -271,7 +282,7 @@ def cmd_train(args) -> int:
 
     with contextlib.redirect_stdout(io.StringIO()):
         train = make_train(cfg)           # validates and builds the env: errors before any write
-    runner = Runner(train, seeds)
+    runner = Runner(train, seeds, args.devices)
     num_epochs = train.num_epochs
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
 
@@ -598,13 +609,15 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Train SMM (or SAC) and write a run directory: config.json, metrics.jsonl, "
                                    "TensorBoard events (tb/), checkpoints/, heatmap.png, curves.png.")
     t.add_argument("--env", help="environment (default point_star; `smm-jax envs` lists them)")
-    t.add_argument("--method", choices=("smm", "sac"), help="smm (default) or sac")
+    t.add_argument("--method", choices=METHODS, help="smm (default), sac, or a baseline: count, pseudocount, icm")
     t.add_argument("--config", metavar="FILE", help="config file (.toml, .yaml, .json): dotted keys or sections")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="override a config key, e.g. --set smm.num_skills=8 (repeatable)")
     seeds = t.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", type=int, metavar="N", help="N seeds (train.seed, +1, ...) as one vmapped program")
     seeds.add_argument("--seed", type=int, metavar="S", help="the seed (train.seed)")
+    t.add_argument("--devices", metavar="all|N", help="shard the seeds over all (or N) local devices "
+                   "(--seeds must be a multiple); default: one device")
     t.add_argument("--steps", type=int, metavar="N", help="total env steps (train.total_env_steps; point_star "
                    f"defaults to {QUICK_STEPS['point_star']:,} here)")
     t.add_argument("--out", metavar="DIR", help="run directory (default runs/<env>-<method>-<time>)")

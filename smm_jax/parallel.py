@@ -1,0 +1,50 @@
+"""Several devices: the vmapped seed axis laid over a ``jax.sharding.Mesh`` of local devices.
+
+Seeds are independent, so sharding the leading (seed) axis of every input and output with
+``NamedSharding(mesh, P("seed"))`` lets XLA's SPMD partitioner run each device's seeds with no
+communication at all: 8x the seeds on 8 devices in the same wall time. No pmap.
+
+    mesh = seed_mesh()                                  # all local devices
+    init, epoch = sharded(train.init, mesh), sharded(train.epoch, mesh)
+    ts = init(keys)                                     # keys: (S,) with S % len(devices) == 0
+    ts, metrics = epoch(ts)
+"""
+from __future__ import annotations
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+from smm_jax.config import ConfigError
+
+
+def seed_mesh(devices=None) -> Mesh:
+    """A 1-D mesh named "seed" over ``devices`` (default: all local devices)."""
+    devices = jax.local_devices() if devices is None else list(devices)
+    return Mesh(np.array(devices), ("seed",))
+
+
+def resolve_devices(spec) -> list:
+    """``"all"`` or a count -> that many local devices; errors name the field and the range."""
+    local = jax.local_devices()
+    if spec in (None, "all"):
+        return local
+    try:
+        n = int(spec)
+    except (TypeError, ValueError):
+        raise ConfigError(f"--devices must be 'all' or a number in 1..{len(local)}; got {spec!r}") from None
+    if not 1 <= n <= len(local):
+        raise ConfigError(f"--devices must be 'all' or a number in 1..{len(local)}; got {n}")
+    return local[:n]
+
+
+def check_seeds(num_seeds: int, mesh: Mesh) -> None:
+    n = mesh.devices.size
+    if num_seeds % n:
+        raise ConfigError(f"--seeds must be a multiple of the {n} devices to shard over; got {num_seeds}")
+
+
+def sharded(fn, mesh: Mesh):
+    """``jax.jit(jax.vmap(fn))`` with inputs and outputs split along the seed axis over ``mesh``."""
+    spec = NamedSharding(mesh, P("seed"))
+    return jax.jit(jax.vmap(fn), in_shardings=spec, out_shardings=spec)

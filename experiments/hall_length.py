@@ -43,9 +43,11 @@ def time_to_goal_table(results, xs, xname: str, budget: int):
 
 def time_to_goal_plot(results, xs, xlabel: str, budget: int, path, title: str):
     fig, (ax,) = common.figure()
-    for label, by_x in results.items():
+    step = 0.012 * (max(xs) - min(xs) if len(xs) > 1 else 1.0)   # side by side, not on top
+    for i, (label, by_x) in enumerate(results.items()):
         x = [v for v in xs if v in by_x]
-        common.censored_plot(ax, x, [by_x[v] for v in x], label, budget)
+        shift = (i - (len(results) - 1) / 2) * step
+        common.censored_plot(ax, [v + shift for v in x], [by_x[v] for v in x], label, budget)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("epochs to first reach the goal")
     ax.legend(fontsize=8)

@@ -3,8 +3,10 @@ setting, run details) and a non-empty PNG, written to a temporary folder.
 
 The five scripts run as ``python -m experiments.NAME --scale smoke --out DIR`` subprocesses, two at a
 time (their time is mostly single-threaded XLA compilation: ~20-40 s per program, 10 programs; the
-runs themselves take seconds). Measured: 7m43 wall / 5m17 CPU on 2 shared cores under load ~6;
-about 3 min on 2 idle cores.
+runs themselves take seconds). They share a persistent compilation cache: ablation's {SAC, SMM K=1}
+program is hall_length's, so it runs after hall_length in the same worker (measured: 12 s instead of
+~40 s). Measured: 7m43 wall / 5m17 CPU on 2 cores shared with other jobs (load ~6); about 3 min on
+2 idle cores.
 """
 import os
 import subprocess
@@ -34,7 +36,8 @@ EXPECTED = {
 @pytest.fixture(scope="module")
 def smoke_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("experiments")
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    env = dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(out / "jax-cache"),
+               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
 
     def run(names):
         done = {}

@@ -251,6 +251,9 @@ class Report:
         parts += [f"Paper's claim: {self.claim}", "", f"Setup ({scale}): {self.setup}", "",
                   markdown_table(header, rows), ""]
         parts += [f"- {n}" for n in notes]
+        cache = jax.config.jax_compilation_cache_dir
+        if cache:
+            parts += [f"- persistent compilation cache on ({cache}): compile times may be cache hits"]
         parts += [f"- seeds per setting: {a.seeds} (95% intervals: percentile bootstrap over seeds, "
                   "10k resamples)",
                   f"- env steps: {self.env_steps:,} in total over {self.runs} runs",

@@ -31,6 +31,7 @@ _REGISTRY: dict[str, tuple[str, str]] = {
     "ant_star": ("envs.ant_star", "AntStar"),
     "two_state": ("envs.two_state", "TwoState"),
     "bandit": ("envs.bandit", "Bandit"),
+    "fetch_table": ("envs.fetch_table", "FetchTable"),
 }
 
 

@@ -1,0 +1,151 @@
+"""fetch_table: physics (rest, push, pick), options, reward, goal mode, jit/vmap, trainer and Fig. 2c smoke.
+
+The env tests share one jitted step (one MJX compilation, ~15-40 s on 2 shared cores); the two
+training/experiment tests compile the trainer and are marked slow.
+"""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs.fetch_table import BLOCK_REST_Z, TABLE_Z
+
+
+@pytest.fixture(scope="module")
+def sim():
+    env = envs.make("fetch_table")
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+
+    def run(actions, state=None):
+        s = reset(jax.random.key(0)) if state is None else state
+        obs = []
+        for a in actions:
+            s = step(s, jnp.asarray(a, jnp.float32))
+            obs.append(np.asarray(s.obs))
+        return s, np.array(obs)
+
+    return env, reset, step, run
+
+
+def test_block_stays_on_the_table_at_rest(sim):
+    env, reset, _, run = sim
+    s0 = reset(jax.random.key(0))
+    s, obs = run([[0, 0, 0, -1]] * 200)
+    assert np.abs(obs[:, 3:6] - np.asarray(s0.obs[3:6])).max() < 0.002
+    assert np.abs(obs[-1, 5] - BLOCK_REST_Z) < 0.002
+    assert np.abs(obs[:, 0:3] - np.asarray(s0.obs[0:3])).max() < 0.002   # gripper holds its place
+    assert float(s.metrics["block_on_table"]) == 1.0 and float(s.metrics["goal"]) == -1.0
+
+
+def test_gripper_pushes_the_block(sim):
+    _, _, _, run = sim
+    # back off in -x, lower to the block's height with the fingers closed, push along +x
+    _, obs = run([[-1, 0, 0, 1]] * 3 + [[0, 0, -1, 1]] * 6 + [[1, 0, 0, 1]] * 10 + [[0, 0, 0, 1]] * 6)
+    assert obs[-1, 3] > 0.1                                  # moved > 10 cm (measured 0.18)
+    assert abs(obs[-1, 5] - BLOCK_REST_Z) < 0.01             # still resting flat on the table
+
+
+def test_gripper_picks_the_block(sim):
+    _, _, _, run = sim
+    # open fingers straddle the block: lower, close, lift
+    _, obs = run([[0, 0, -1, -1]] * 6 + [[0, 0, 0, 1]] * 5 + [[0, 0, 1, 1]] * 6 + [[0, 0, 0, 1]] * 6)
+    assert obs[-1, 5] > BLOCK_REST_Z + 0.08                  # lifted (measured +0.115)
+    assert np.linalg.norm(obs[-1, 0:2] - obs[-1, 3:5]) < 0.01
+    assert 0.04 < obs[-1, 6] < 0.06                          # fingers rest on the 5 cm block
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"task": "reach"}, "task"), ({"goal": (0.1,)}, "goal"), ({"goal": "x"}, "goal"),
+    ({"goal_eps": 0}, "goal_eps"), ({"episode_length": 0}, "episode_length"), ({"speed": -1}, "speed"),
+    ({"speed": 9.0}, "speed"), ({"block_noise": 0.5}, "block_noise"), ({"gripper_start": (0, 0, 2)}, "gripper_start"),
+    ({"n_frames": 0}, "n_frames"), ({"iterations": 1.5}, "iterations"), ({"kv": -1}, "kv"),
+    ({"friction": True}, "friction"), ({"colour": 1}, "colour")])
+def test_bad_options_are_rejected(kwargs, field):
+    with pytest.raises(envs.EnvError, match=field):
+        envs.make("fetch_table", **kwargs)
+
+
+def test_contract_attributes():
+    env = envs.make("fetch_table")
+    assert env.num_goals == 0 and env.default_episode_length == 50
+    assert env.observation_size == 13 and env.action_size == 4
+    assert tuple(env.density_axes) == (3, 4, 5) and len(env.density_bounds) == 3
+    assert env.density_bounds[2][0] < BLOCK_REST_Z < env.density_bounds[2][1]
+    assert envs.make("fetch_table", task="goal").num_goals == 1
+    assert "fetch_table" in envs.names()
+
+
+def test_reward_is_the_sum_of_the_three_terms():
+    env = envs.make("fetch_table")
+    obs = jnp.zeros(13).at[0:3].set(jnp.array([0.0, 0.0, 0.525])).at[3:6].set(jnp.array([0.1, 0.0, 0.425]))
+    a = jnp.array([1.0, 0.0, 0.0, 0.5])
+    r_goal, r_robot, r_action = env.reward_terms(obs, a)
+    np.testing.assert_allclose([r_goal, r_robot, r_action], [1.0, -0.02, -1.25], rtol=1e-5)
+    r, goal = env._reward_and_goal(obs, a)
+    np.testing.assert_allclose(r, 1.0 - 0.02 - 1.25, rtol=1e-5)
+    assert float(goal) == -1.0
+    off = obs.at[3:6].set(jnp.array([0.4, 0.0, 0.025]))        # block on the floor, off the table
+    assert float(env.reward_terms(off, a)[0]) == 0.0
+    lifted_outside = obs.at[3:6].set(jnp.array([0.3, 0.0, 0.6]))
+    assert float(env.reward_terms(lifted_outside, a)[0]) == 0.0
+    assert float(env.reward_terms(obs.at[5].set(TABLE_Z + 0.2), a)[0]) == 1.0
+
+
+def test_step_reward_matches_terms_and_goal_mode(sim):
+    env, reset, step, _ = sim
+    a = jnp.array([0.3, -0.2, 0.1, 0.0])
+    s = step(reset(jax.random.key(0)), a)
+    np.testing.assert_allclose(s.reward, sum(env.reward_terms(s.obs, a)), rtol=1e-5)
+    g_env = envs.make("fetch_table", task="goal", goal=(0.0, 0.0))      # goal = the block's start
+    r, goal = g_env._reward_and_goal(s.obs, a)
+    assert float(r) == 1.0 and float(goal) == 0.0
+    far = g_env.with_goal(jnp.array([0.2, 0.3, BLOCK_REST_Z]))
+    r, goal = far._reward_and_goal(s.obs, a)
+    assert float(r) == 0.0 and float(goal) == -1.0
+
+
+def test_jit_vmap_and_traced_goals():
+    env = envs.make("fetch_table", task="goal", episode_length=5)
+    goals = jnp.array([[0.0, 0.0, BLOCK_REST_Z], [0.2, 0.2, BLOCK_REST_Z]])
+
+    @jax.jit
+    def rollout(goal, key):
+        e = env.with_goal(goal)
+        s = e.reset(key)
+        s = jax.lax.fori_loop(0, 3, lambda i, s: e.step(s, jnp.zeros(4)), s)
+        return s.reward, s.metrics["goal"], s.obs
+
+    r, g, obs = jax.vmap(rollout)(goals, jax.random.split(jax.random.key(1), 2))
+    np.testing.assert_array_equal(np.asarray(r), [1.0, 0.0])
+    np.testing.assert_array_equal(np.asarray(g), [0.0, -1.0])
+    assert obs.shape == (2, 13) and np.isfinite(np.asarray(obs)).all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["smm", "sac"])
+def test_two_epoch_training_runs(method):
+    from smm_jax import default_config, make_train, override
+
+    cfg = override(default_config("fetch_table", method), {
+        "env.episode_length": 10, "train.num_envs": 4, "train.steps_per_epoch": 40, "train.total_env_steps": 80,
+        "train.learning_starts": 20, "train.batch_size": 16, "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16),
+        "density.vae_hidden": 16, "density.vae_code": 4})
+    assert cfg.density.kind == "vae"
+    ts, m = jax.jit(make_train(cfg))(jax.random.key(0))
+    assert m["episodes"].shape == (2,) and float(m["episodes"].sum()) == 8.0
+    assert not bool(m["nonfinite"].any())
+    assert np.isfinite(np.asarray(m["critic_loss"])).all()
+
+
+@pytest.mark.slow
+def test_fig2c_smoke_experiment(tmp_path):
+    from experiments import fetch_goals
+
+    md = fetch_goals.main(["--scale", "smoke", "--out", str(tmp_path)]).read_text()
+    assert "PARTIAL" not in md
+    for row in ("| SAC |", "| SMM K=4 |", "| SMM K=8 |"):
+        assert row in md
+    assert "found ≤ 4 ep" in md
+    for png in ("fetch_goals.png", "fetch_goals_scatter.png"):
+        assert (tmp_path / png).stat().st_size > 1000

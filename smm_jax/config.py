@@ -128,6 +128,10 @@ ENV_DEFAULTS: dict[str, dict[str, Any]] = {
     "two_state": {"smm.num_skills": 1, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
                   "train.total_env_steps": 20_000, "train.updates_per_step": 8, "sac.hidden": (64, 64),
                   "smm.disc_hidden": (64, 64)},
+    # App. D.2: VAE density on the block xyz; reward scale 1 (not given in the paper; at 10 the
+    # action penalty -||a||^2 would dominate every other term); 8 envs x 50-step episodes per epoch.
+    "fetch_table": {"density.kind": "vae", "density.bin_width": 0.05, "smm.reward_scale": 1.0,
+                    "train.num_envs": 8, "train.steps_per_epoch": 400, "train.total_env_steps": 100_000},
     "bandit": {"smm.num_skills": 2, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
                "train.total_env_steps": 10_000, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)},
 }

@@ -1,0 +1,209 @@
+"""Fig. 2c (section 4, Question 3; App. D.2): fetch_table, goals on the table found by fine-tuning.
+
+SAC and SMM (K = 4 and 8) are trained on the same p* (log p* = r_goal + r_robot + r_action: the
+block on the table, the gripper near it, small actions). Then, for goals g sampled uniformly on the
+table (away from the block's start in the centre), each trained agent is fine-tuned on the sparse
+reward 1(||s_obj - g|| < eps) alone (the env's ``task="goal"``; no SMM terms, fresh replay buffer,
+z from the uniform p(z)) for a number of episodes, and we record the episode in which the block first
+entered the goal ball. One program per method: train (seeds vmapped), then fine-tune every
+(seed, goal) pair (vmapped; the goal is a traced input through ``FetchTable.with_goal``).
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs.fetch_table import BLOCK_REST_Z, TABLE_HALF
+from experiments import common
+from smm_jax import default_config, override
+from smm_jax.train import make_env, make_train
+
+SCALES = {
+    "smoke": {"epochs": 2, "num_envs": 8, "steps_per_epoch": 400, "learning_starts": 200, "batch": 32,
+              "hidden": (32, 32), "vae": (32, 8), "updates": 1, "goals": 3, "episodes": 4, "skills": (4, 8),
+              "episode_length": 20},
+    "paper": {"epochs": 250, "num_envs": 8, "steps_per_epoch": 400, "learning_starts": 2000, "batch": 128,
+              "hidden": (300, 300), "vae": (150, 128), "updates": 1, "goals": 50, "episodes": 100,
+              "skills": (4, 8), "episode_length": 50},
+}
+SEEDS = {"smoke": 1, "paper": 5}
+SAC = {"smm.num_skills": 1, "smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
+       "smm.latent_entropy_coeff": 0.0}
+MARKS = (10, 50, 100)          # "goals found within N episodes" columns
+GOAL_EPS = 0.05
+MIN_GOAL_DIST = 0.1            # goals at least this far from the block's start (the table centre)
+
+
+def sample_goals(n: int, seed: int = 0) -> np.ndarray:
+    """(n, 3) goals uniform on the table top (inset by the block's half size), >= MIN_GOAL_DIST from
+    the centre, at the resting block height."""
+    rng = np.random.default_rng(seed)
+    inset = 0.03
+    out = []
+    while len(out) < n:
+        xy = rng.uniform([-TABLE_HALF[0] + inset, -TABLE_HALF[1] + inset],
+                         [TABLE_HALF[0] - inset, TABLE_HALF[1] - inset])
+        if np.hypot(*xy) >= MIN_GOAL_DIST:
+            out.append([xy[0], xy[1], BLOCK_REST_Z])
+    return np.asarray(out, np.float32)
+
+
+def finetune_config(cfg, episodes: int, num_envs: int = 1):
+    """cfg for goal fine-tuning: the env's sparse goal reward alone (as smm_jax.adapt.finetune_config
+    does for star envs, with task="goal" in place of goal_probs)."""
+    T = make_env(cfg).default_episode_length
+    return override(cfg, {
+        "env.task": "goal", "env.goal_eps": GOAL_EPS,
+        "smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
+        "smm.latent_entropy_coeff": 0.0, "bonus.kind": "none", "smm.history_prob": 0.0,
+        "density.kind": "histogram",   # q(s|z) is unused at c_state = 0; skip the VAE's updates
+        "train.num_envs": num_envs, "train.steps_per_epoch": num_envs * T,
+        "train.total_env_steps": episodes * num_envs * T, "train.learning_starts": 0,
+        "train.batch_size": min(cfg.train.batch_size, num_envs * T)})
+
+
+def make_finetune(cfg, episodes: int, num_envs: int = 1):
+    """``finetune(trained, goal_xyz, key) -> (first_success, metrics)``; ``goal_xyz`` may be traced.
+
+    Grafts the trained SAC / discriminator / history into a fresh trainer state exactly as
+    smm_jax.adapt.make_finetune does; ``first_success`` is the 1-based episode of the first entry
+    into the goal ball, ``episodes + 1`` if never."""
+    ft_cfg = finetune_config(cfg, episodes, num_envs)
+    base_env = make_env(ft_cfg)
+
+    def finetune(trained, goal, key):
+        train = make_train(ft_cfg, base_env.with_goal(goal))
+        ts = train.init(key)
+        ts = ts.replace(sac=trained.sac, disc=trained.disc, disc_opt=trained.disc_opt,
+                        history=trained.history, history_count=trained.history_count,
+                        z_logits=jnp.zeros_like(trained.z_logits))
+        ts = ts.replace(z=jax.random.categorical(jax.random.fold_in(key, 1), ts.z_logits, shape=ts.z.shape))
+        ts, m = jax.lax.scan(lambda s, _: train.epoch(s), ts, None, length=train.num_epochs)
+        hit = m["goal_hits"][:, 0] > 0
+        return jnp.where(jnp.any(hit), jnp.argmax(hit) + 1, episodes + 1), m
+
+    finetune.config = ft_cfg
+    return finetune
+
+
+def run_method(cfg, goals: np.ndarray, episodes: int, seeds: int, log) -> dict:
+    """Trains ``seeds`` agents of ``cfg`` and fine-tunes each on every goal: one compiled program."""
+    train = make_train(cfg)
+    finetune = make_finetune(cfg, episodes)
+    goals_j = jnp.asarray(goals)
+
+    def one_seed(key):
+        k_train, k_ft = jax.random.split(key)
+        ts, m = train(k_train)
+        first, _ = jax.vmap(lambda g, k: finetune(ts, g, k))(goals_j, jax.random.split(k_ft, len(goals)))
+        return first, m["r_env"], m["obs_mean"]
+
+    fn = jax.jit(jax.vmap(one_seed))
+    keys = jax.random.split(jax.random.key(0), seeds)
+    t0 = time.perf_counter()
+    compiled = fn.lower(keys).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    first, r_env, obs_mean = jax.tree.map(np.asarray, jax.block_until_ready(compiled(keys)))
+    run_s = time.perf_counter() - t0
+    log(f"  compile {compile_s:.1f} s, run {run_s:.1f} s")
+    T = cfg.env.kwargs().get("episode_length", 50)
+    steps = cfg.train.total_env_steps + len(goals) * episodes * T
+    return {"first": first, "r_env": r_env, "obs_mean": obs_mean, "compile_s": compile_s, "run_s": run_s,
+            "env_steps": steps}
+
+
+def main(argv=None):
+    args = common.parse_args("fetch_goals", __doc__, argv, SEEDS)
+    sc = SCALES[args.scale]
+    epochs = args.epochs or sc["epochs"]
+    h = list(sc["hidden"])
+    base = override(default_config("fetch_table", "smm"), {
+        "env.episode_length": sc["episode_length"],
+        "train.num_envs": sc["num_envs"], "train.steps_per_epoch": sc["steps_per_epoch"],
+        "train.total_env_steps": sc["steps_per_epoch"] * epochs, "train.learning_starts": sc["learning_starts"],
+        "train.batch_size": sc["batch"], "train.updates_per_step": sc["updates"],
+        "sac.hidden": h, "smm.disc_hidden": h, "density.vae_hidden": sc["vae"][0], "density.vae_code": sc["vae"][1]})
+    methods = {"SAC": SAC, **{f"SMM K={k}": {"smm.num_skills": k} for k in sc["skills"]}}
+    goals = sample_goals(sc["goals"])
+    E = sc["episodes"]
+    marks = [m for m in MARKS if m <= E] or [E]
+    rep = common.Report(
+        args, "Fig. 2c: fetch_table, fraction of goals found vs fine-tuning episodes",
+        "SMM explores the table and finds most goals quickly; SAC, trained on the same p*, fails to find "
+        "over 70% of them within 100 episodes.",
+        f"fetch_table (two-finger gripper, 5 cm block, table top {2 * TABLE_HALF[0]:g} x {2 * TABLE_HALF[1]:g} m), "
+        f"{sc['episode_length']}-step episodes; training: {epochs} epochs of {sc['steps_per_epoch']} env steps "
+        f"({sc['num_envs']} envs, {sc['updates']} update per step, nets {h}, VAE density on the block xyz "
+        f"{list(sc['vae'])}, reward scale {base.smm.reward_scale:g}); then for each of {len(goals)} goals "
+        f"(uniform on the table, >= {MIN_GOAL_DIST} m from the start, fixed across methods and seeds) "
+        f"fine-tuning on 1(||block - g|| < {GOAL_EPS}) for {E} episodes with 1 env; 'found at N' = "
+        f"fraction of (seed, goal) pairs whose block entered the goal ball within N episodes.")
+    log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    results = {}
+
+    def write(partial):
+        header = ["method"] + [f"found ≤ {m} ep [95% CI]" for m in marks] + ["mean r_env, last epoch", "seeds"]
+        rows = []
+        for lab, r in results.items():
+            per_seed = [(r["first"] <= m).mean(1) for m in marks]        # (seeds,) fractions
+            cells = [common.fmt_ci(*common.bootstrap_ci(p), digits=2) for p in per_seed]
+            rows.append([lab] + cells + [f"{np.mean(r['r_env'][:, -1]):.2f}", args.seeds])
+        rep.write(header, rows, partial=partial, notes=[
+            f"found = block centre within {GOAL_EPS} m of the goal at any step; a goal not found counts as "
+            f"> {E} episodes (the budget)",
+            "r_env: the env's log p* per step (r_goal + r_robot + r_action) in training's last epoch",
+            "intervals: bootstrap over seeds of the per-seed fraction of goals found (one seed: no interval)",
+            f"env steps count training and fine-tuning ({len(goals)} goals x {E} episodes per seed)",
+            f"plots: {rep.png.name} (found vs episodes), fetch_goals_scatter.png (goals coloured by "
+            "episodes to find)"])
+        if results:
+            plot(results, goals, E, args)
+
+    for lab, over in methods.items():
+        log(f"fetch_goals: {lab}")
+        cfg = override(base, over)
+        r = run_method(cfg, goals, E, args.seeds, log)
+        results[lab] = r
+        rep.compile_s += r["compile_s"]
+        rep.run_s += r["run_s"]
+        rep.env_steps += args.seeds * r["env_steps"]
+        rep.runs += args.seeds
+        write(partial=lab != list(methods)[-1])
+    print(rep.md)
+    return rep.md
+
+
+def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
+    fig, (ax,) = common.figure()
+    x = np.arange(0, episodes + 1)
+    for lab, r in results.items():
+        frac = (r["first"][..., None] <= x).mean(1)     # (seeds, episodes + 1)
+        common.band(ax, x, frac, lab)
+    ax.set_xlabel("fine-tuning episodes")
+    ax.set_ylabel("fraction of goals found")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=8)
+    common.save(fig, args.out / "fetch_goals.png", f"fetch_table goals ({args.scale} scale, {args.seeds} seeds)")
+
+    fig, axes = common.figure(ncols=len(results), width=3.2, height=3.6)
+    for ax, (lab, r) in zip(axes, results.items()):
+        ep = np.minimum(r["first"], episodes + 1).mean(0)  # mean over seeds, never = budget + 1
+        sc = ax.scatter(goals[:, 0], goals[:, 1], c=ep, cmap="coolwarm", vmin=0, vmax=episodes + 1, s=25)
+        ax.add_patch(__import__("matplotlib.patches", fromlist=["Rectangle"]).Rectangle(
+            (-TABLE_HALF[0], -TABLE_HALF[1]), 2 * TABLE_HALF[0], 2 * TABLE_HALF[1], fill=False, color="0.5"))
+        ax.plot([0], [0], "k+")
+        ax.set_aspect("equal")
+        ax.set_title(lab, fontsize=9)
+        ax.set_xlabel("goal x")
+    axes[0].set_ylabel("goal y")
+    fig.colorbar(sc, ax=axes, label=f"episodes to find (> {episodes}: never)")
+    common.save(fig, args.out / "fetch_goals_scatter.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -27,5 +27,7 @@ run 300 compile_time --envs point_star ant_star --whole
 run 300 memory --run --seeds 1 8 64
 run 400 vs_brax_sac --env point_star --steps-per-epoch 32768
 run 500 vs_brax_sac --env ant --steps-per-epoch 32768
+run 200 pieces --env point_star
+run 200 pieces --env point_star --num-envs 4096 --batch-size 256
 run 300 train_throughput --env point_star --num-envs 4096 --updates-per-step 1 --steps-per-epoch 409600
 exit $status

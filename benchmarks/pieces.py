@@ -66,7 +66,8 @@ def main(argv=None):
     cfg = override(default_config(a.env, "smm"), {
         "smm.num_skills": K, "train.num_envs": N, "train.updates_per_step": 1, "train.batch_size": B,
         "sac.hidden": H, "smm.disc_hidden": H, "train.steps_per_epoch": N * a.iters,
-        "train.learning_starts": 0, "train.total_env_steps": a.capacity})
+        "train.learning_starts": 0, "train.buffer_capacity": a.capacity,
+        "train.total_env_steps": max(a.capacity, 3 * N * a.iters)})
     train = make_train(cfg, env)
     ts = jax.jit(train.init)(jax.random.key(0))
     us = {}

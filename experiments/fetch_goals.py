@@ -201,7 +201,7 @@ def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
         ax.set_title(lab, fontsize=9)
         ax.set_xlabel("goal x")
     axes[0].set_ylabel("goal y")
-    fig.colorbar(sc, ax=axes, label=f"episodes to find (> {episodes}: never)")
+    fig.colorbar(sc, ax=axes[-1], fraction=0.05, pad=0.04, label=f"episodes to find (> {episodes}: never)")
     common.save(fig, args.out / "fetch_goals_scatter.png")
 
 

@@ -1,7 +1,8 @@
 """fetch_table: physics (rest, push, pick), options, reward, goal mode, jit/vmap, trainer and Fig. 2c smoke.
 
-The env tests share one jitted step (one MJX compilation, ~15-40 s on 2 shared cores); the two
-training/experiment tests compile the trainer and are marked slow.
+The env tests share one jitted step (measured: 21 tests in 38 s on 2 shared cores). The slow ones
+compile the trainer: 2-epoch smm + sac 2m48 (under load); the Fig. 2c smoke ~4-5 min (3 programs,
+~50-150 s compile each on 2 shared cores).
 """
 import jax
 import jax.numpy as jnp

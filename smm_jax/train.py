@@ -190,10 +190,7 @@ def make_train(cfg: config_lib.Config, env=None):
                         buffer=buffer, visits=visits, env_steps=ts.env_steps + N, rng=rng)
         return ts, env_metrics
 
-    def log_d_of(disc_params, s, z):
-        if K == 1:
-            return jnp.zeros(s.shape[:-1])
-        logits = disc_net.apply(disc_params, s[..., disc_axes])
+    def log_d_of(logits, z):
         return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
 
     def update(ts: TrainState, key):
@@ -227,15 +224,17 @@ def make_train(cfg: config_lib.Config, env=None):
             m.update(im)
         disc, disc_opt_state = ts.disc, ts.disc_opt
         if K > 1:
+            x = b["s2"][..., disc_axes]
+
             def disc_loss(p):
-                return -jnp.mean(log_d_of(p, b["s2"], b["z"]))
+                return -jnp.mean(log_d_of(disc_net.apply(p, x), b["z"]))
             ld, g = jax.value_and_grad(disc_loss)(ts.disc)
             upd, disc_opt_state = disc_opt.update(g, ts.disc_opt, ts.disc)
             disc = optax.apply_updates(ts.disc, upd)
-            log_d = log_d_of(disc, b["s2"], b["z"])
+            logits = disc_net.apply(disc, x)        # the updated d, once, for reward and accuracy
+            log_d = log_d_of(logits, b["z"])
             m["disc_loss"] = ld   # cross-entropy: an estimate of H[z|s]
-            m["disc_accuracy"] = jnp.mean(
-                jnp.argmax(disc_net.apply(disc, b["s2"][..., disc_axes]), -1) == b["z"])
+            m["disc_accuracy"] = jnp.mean(jnp.argmax(logits, -1) == b["z"])
         else:
             log_d = jnp.zeros((B,))
             m["disc_loss"] = jnp.zeros(())

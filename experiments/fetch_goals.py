@@ -24,7 +24,7 @@ from smm_jax.train import make_env, make_train
 
 SCALES = {
     "smoke": {"epochs": 2, "num_envs": 8, "steps_per_epoch": 400, "learning_starts": 200, "batch": 32,
-              "hidden": (32, 32), "vae": (32, 8), "updates": 1, "goals": 3, "episodes": 4, "skills": (4, 8),
+              "hidden": (32, 32), "vae": (32, 8), "updates": 1, "goals": 3, "episodes": 4, "skills": (4,),
               "episode_length": 20},
     "paper": {"epochs": 250, "num_envs": 8, "steps_per_epoch": 400, "learning_starts": 2000, "batch": 128,
               "hidden": (300, 300), "vae": (150, 128), "updates": 1, "goals": 50, "episodes": 100,

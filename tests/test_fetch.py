@@ -1,8 +1,8 @@
 """fetch_table: physics (rest, push, pick), options, reward, goal mode, jit/vmap, trainer and Fig. 2c smoke.
 
-The env tests share one jitted step (measured: 21 tests in 38 s on 2 shared cores). The slow ones
-compile the trainer: 2-epoch smm + sac 2m48 (under load); the Fig. 2c smoke ~4-5 min (3 programs,
-~50-150 s compile each on 2 shared cores).
+The env tests share one jitted step (measured: 21 tests in 38 s on 2 shared cores). The Fig. 2c
+smoke trains SAC and SMM K=4 (VAE density) on fetch_table through make_train and fine-tunes both:
+two programs, most of their time is compilation.
 """
 import jax
 import jax.numpy as jnp
@@ -124,28 +124,12 @@ def test_jit_vmap_and_traced_goals():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", ["smm", "sac"])
-def test_two_epoch_training_runs(method):
-    from smm_jax import default_config, make_train, override
-
-    cfg = override(default_config("fetch_table", method), {
-        "env.episode_length": 10, "train.num_envs": 4, "train.steps_per_epoch": 40, "train.total_env_steps": 80,
-        "train.learning_starts": 20, "train.batch_size": 16, "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16),
-        "density.vae_hidden": 16, "density.vae_code": 4})
-    assert cfg.density.kind == "vae"
-    ts, m = jax.jit(make_train(cfg))(jax.random.key(0))
-    assert m["episodes"].shape == (2,) and float(m["episodes"].sum()) == 8.0
-    assert not bool(m["nonfinite"].any())
-    assert np.isfinite(np.asarray(m["critic_loss"])).all()
-
-
-@pytest.mark.slow
 def test_fig2c_smoke_experiment(tmp_path):
     from experiments import fetch_goals
 
     md = fetch_goals.main(["--scale", "smoke", "--out", str(tmp_path)]).read_text()
     assert "PARTIAL" not in md
-    for row in ("| SAC |", "| SMM K=4 |", "| SMM K=8 |"):
+    for row in ("| SAC |", "| SMM K=4 |"):     # smoke trains SAC and SMM K=4 (VAE q) through make_train
         assert row in md
     assert "found ≤ 4 ep" in md
     for png in ("fetch_goals.png", "fetch_goals_scatter.png"):

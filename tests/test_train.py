@@ -110,12 +110,3 @@ def test_two_state_smm_reaches_uniform_and_sac_stays_at_the_random_marginal():
     print(f"P(A): SMM {p_a['smm']:.3f}, SAC {p_a['sac']:.3f}, uniform-random policy {random_marginal:.3f}")
     assert abs(p_a["smm"] - 0.5) < 0.05
     assert abs(p_a["sac"] - random_marginal) < 0.03
-
-
-@pytest.mark.slow
-def test_point_star_smm_mixture_covers_more_of_the_maze_than_sac(point_star_runs):
-    """Same env steps and seeds: SMM (K = 4) visits many more distinct xy bins than SAC."""
-    bins = {method: (np.asarray(ts.visits.counts).sum(1) > 0).sum(-1) for method, (ts, _) in point_star_runs.items()}
-    print(f"distinct 0.5 m bins visited per seed: SMM K=4 {bins['smm']}, SAC {bins['sac']}")
-    # measured (keys from key 0, 2 CPU cores): SMM 144/199/151, SAC 53/58/64
-    assert bins["smm"].min() > 1.8 * bins["sac"].max()

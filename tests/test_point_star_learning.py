@@ -1,15 +1,36 @@
-"""Test-time adaptation: the p(z) posterior and fine-tuning on a goal SMM covered (point_star)."""
+"""point_star learning: SMM's coverage vs SAC, and test-time adaptation (p(z) posterior, fine-tuning
+on a goal SMM covered). One short training per method serves every test here (one file, so that
+pytest-xdist's --dist loadfile keeps them on one worker)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import envs
-from smm_jax import default_config, override
+from smm_jax import default_config, make_train, override
 from smm_jax.adapt import make_finetune, pz_posterior
 from smm_jax.evaluate import make_evaluate
 
-from conftest import POINT_STAR_SHORT
+# the default config (8 envs, 2 updates per step) with small nets, 20k env steps, 3 seeds vmapped
+POINT_STAR_SHORT = {"train.total_env_steps": 20_000, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)}
+
+
+@pytest.fixture(scope="module")
+def point_star_runs():
+    env = envs.make("point_star")
+    keys = jax.random.split(jax.random.key(0), 3)
+    return {method: jax.jit(jax.vmap(make_train(override(default_config("point_star", method), POINT_STAR_SHORT),
+                                                env)))(keys)
+            for method in ("smm", "sac")}
+
+
+@pytest.mark.slow
+def test_point_star_smm_mixture_covers_more_of_the_maze_than_sac(point_star_runs):
+    """Same env steps and seeds: SMM (K = 4) visits many more distinct xy bins than SAC."""
+    bins = {method: (np.asarray(ts.visits.counts).sum(1) > 0).sum(-1) for method, (ts, _) in point_star_runs.items()}
+    print(f"distinct 0.5 m bins visited per seed: SMM K=4 {bins['smm']}, SAC {bins['sac']}")
+    # measured (keys from key 0, 2 CPU cores): SMM 144/199/151, SAC 53/58/64
+    assert bins["smm"].min() > 1.8 * bins["sac"].max()
 
 
 def test_posterior_moves_mass_to_successful_skills():

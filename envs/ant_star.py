@@ -21,12 +21,13 @@ import re
 import jax
 import jax.numpy as jnp
 import mujoco
-from brax.envs.base import PipelineEnv, State
+from brax.envs.base import State
 from brax.io import mjcf
 from etils import epath
 
 import envs as _envs
 from envs.star import Star
+from envs.star_env import StarPipelineEnv
 
 NAME = "ant_star"
 _WALL_HALF_HEIGHT = 1.0
@@ -55,7 +56,7 @@ def ant_star_xml(star: Star) -> str:
     return xml
 
 
-class AntStar(PipelineEnv):
+class AntStar(StarPipelineEnv):
     """Ant in the star maze; see the module docstring."""
 
     def __init__(self, num_halls: int = 3, hall_length: float = 5.0, goal_probs=None,
@@ -91,11 +92,6 @@ class AntStar(PipelineEnv):
     def _obs(self, ps):
         return jnp.concatenate([ps.q, ps.qd])
 
-    def _metrics(self, xy):
-        f = jnp.float32
-        return {"goal": self.star.goal_index(xy).astype(f), "x": xy[0], "y": xy[1],
-                "hall": self.star.hall_index(xy).astype(f)}
-
     def reset(self, rng: jax.Array) -> State:
         rng1, rng2 = jax.random.split(rng)
         n = self._reset_noise
@@ -105,12 +101,6 @@ class AntStar(PipelineEnv):
         zero = jnp.zeros((), jnp.float32)
         return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero,
                      metrics=self._metrics(ps.q[:2]), info={})
-
-    def step(self, state: State, action: jax.Array) -> State:
-        ps = self.pipeline_step(state.pipeline_state, jnp.clip(action, -1.0, 1.0))
-        xy = ps.q[:2]
-        return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=self.star.r_goal(xy),
-                             done=jnp.zeros((), jnp.float32), metrics=dict(state.metrics, **self._metrics(xy)))
 
     @property
     def observation_size(self) -> int:

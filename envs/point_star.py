@@ -27,11 +27,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import mujoco
-from brax.envs.base import PipelineEnv, State
+from brax.envs.base import State
 from brax.io import mjcf
 
 import envs as _envs
 from envs.star import Star
+from envs.star_env import StarPipelineEnv
 
 NAME = "point_star"
 
@@ -69,7 +70,7 @@ def star_xml(star: Star, radius: float, mass: float, damping: float, force: floa
 </mujoco>"""
 
 
-class PointStar(PipelineEnv):
+class PointStar(StarPipelineEnv):
     """Point mass in the star maze; see the module docstring."""
 
     radius = 0.1
@@ -113,11 +114,6 @@ class PointStar(PipelineEnv):
             return jnp.concatenate([ps.q[:2], ps.qd[:2]])
         return ps.q[:2]
 
-    def _metrics(self, xy):
-        f = jnp.float32
-        return {"goal": self.star.goal_index(xy).astype(f), "x": xy[0], "y": xy[1],
-                "hall": self.star.hall_index(xy).astype(f)}
-
     def reset(self, rng: jax.Array) -> State:
         q = jax.random.uniform(rng, (2,), minval=-self._reset_noise, maxval=self._reset_noise)
         ps = self.pipeline_init(q, jnp.zeros(2))
@@ -125,12 +121,6 @@ class PointStar(PipelineEnv):
         zero = jnp.zeros((), jnp.float32)
         return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero,
                      metrics=self._metrics(xy), info={})
-
-    def step(self, state: State, action: jax.Array) -> State:
-        ps = self.pipeline_step(state.pipeline_state, jnp.clip(action, -1.0, 1.0))
-        xy = ps.q[:2]
-        return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=self.star.r_goal(xy),
-                             done=jnp.zeros((), jnp.float32), metrics=dict(state.metrics, **self._metrics(xy)))
 
     @property
     def observation_size(self) -> int:

@@ -8,9 +8,7 @@ switch, so each hall length runs three programs: K=4 with it, K=4 without it, an
 from __future__ import annotations
 
 from experiments import common
-from experiments.hall_length import (SAC, TARGET_GOAL, base_config, time_to_goal_plot,
-                                     time_to_goal_table)
-from smm_jax import override
+from experiments.hall_length import SAC, TARGET_GOAL, base_config, time_to_goal_sweep
 
 SCALES = {
     "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64)},
@@ -42,23 +40,9 @@ def main(argv=None):
         f"{list(base.sac.hidden)}). The four ablation rows use K=4 (latent-conditional coefficient 1), "
         "so 'neither' still has the discriminator term log d(z|s); SAC (K=1, no SMM terms) is the "
         "paper's 'neither' in the strict sense.")
-
-    def write(results, partial):
-        header, rows = time_to_goal_table(results, xs, "hall length", epochs)
-        rep.write(header, rows, notes=[common.budget_note(epochs)], partial=partial)
-        if results:
-            time_to_goal_plot(results, xs, "hall length", epochs, rep.png,
-                              f"ablation, point_star ({args.scale} scale, {args.seeds} seeds, 95% CI)")
-
-    def build(x, static):
-        return override(base, {"env.hall_length": float(x), **static})
-
-    def summarize(m, cfg):
-        return common.censored_summary(common.epochs_to_goal(m["goal_hits"], [TARGET_GOAL]), epochs)
-
-    common.sweep(rep, xs, GROUPS, build, summarize, write, args.seeds, args.compile_workers)
-    print(rep.md)
-    return rep.md
+    return time_to_goal_sweep(args, rep, base, xs, epochs, GROUPS,
+                              f"ablation, point_star ({args.scale} scale, {args.seeds} seeds, 95% CI)",
+                              goals=[TARGET_GOAL])
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ the paper reports SAC needs ~700 epochs (and fails for longer halls).
 from __future__ import annotations
 
 from experiments import common
-from experiments.hall_length import SAC, time_to_goal_plot, time_to_goal_table
+from experiments.hall_length import SAC, time_to_goal_sweep
 from smm_jax import default_config, override
 
 SCALES = {
@@ -46,25 +46,9 @@ def main(argv=None):
         f"env steps ({scale['num_envs']} envs, {scale['updates']} updates per step, nets {h}, reward "
         f"scale {base.smm.reward_scale:g}, {scale['learning_starts']} warm-up steps); 'reached' = any "
         "goal region entered by the torso during training.")
-
-    def write(results, partial):
-        header, rows = time_to_goal_table(results, xs, "hall length", epochs)
-        rep.write(header, rows, notes=[common.budget_note(epochs),
-                                       f"1 epoch = {scale['steps_per_epoch']} env steps at this scale"],
-                  partial=partial)
-        if results:
-            time_to_goal_plot(results, xs, "hall length", epochs, rep.png,
-                              f"ant_star ({args.scale} scale, {args.seeds} seeds, 95% CI)")
-
-    def build(x, static):
-        return override(base, {"env.hall_length": float(x), **static})
-
-    def summarize(m, cfg):
-        return common.censored_summary(common.epochs_to_goal(m["goal_hits"]), epochs)
-
-    common.sweep(rep, xs, groups, build, summarize, write, args.seeds, args.compile_workers)
-    print(rep.md)
-    return rep.md
+    return time_to_goal_sweep(args, rep, base, xs, epochs, groups,
+                              f"ant_star ({args.scale} scale, {args.seeds} seeds, 95% CI)",
+                              notes=[f"1 epoch = {scale['steps_per_epoch']} env steps at this scale"])
 
 
 if __name__ == "__main__":

@@ -5,7 +5,6 @@ length: {SAC, SMM K=1} (same program: they differ only in SMM coefficients) and 
 """
 from __future__ import annotations
 
-import numpy as np
 
 from experiments import common
 from smm_jax import default_config, override
@@ -54,6 +53,27 @@ def time_to_goal_plot(results, xs, xlabel: str, budget: int, path, title: str):
     common.save(fig, path, title)
 
 
+def time_to_goal_sweep(args, rep, base, xs, epochs: int, groups, plot_title: str, goals=None, notes=()):
+    """Runs ``groups`` at every hall length in ``xs`` and writes the epochs-to-goal table and plot
+    (shared by Fig. 2a, 6a and 6b); ``goals`` = the goals that count (default: any)."""
+
+    def write(results, partial):
+        header, rows = time_to_goal_table(results, xs, "hall length", epochs)
+        rep.write(header, rows, notes=[common.budget_note(epochs), *notes], partial=partial)
+        if results:
+            time_to_goal_plot(results, xs, "hall length", epochs, rep.png, plot_title)
+
+    def build(x, static):
+        return override(base, {"env.hall_length": float(x), **static})
+
+    def summarize(m, cfg):
+        return common.censored_summary(common.epochs_to_goal(m["goal_hits"], goals), epochs)
+
+    common.sweep(rep, xs, groups, build, summarize, write, args.seeds, args.compile_workers)
+    print(rep.md)
+    return rep.md
+
+
 def main(argv=None):
     args = common.parse_args("hall_length", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
@@ -69,23 +89,9 @@ def main(argv=None):
         f"updates per step, nets {list(base.sac.hidden)}, reward scale {base.smm.reward_scale:g}, "
         f"{base.train.learning_starts} warm-up steps of random actions); 'reached' = hall 0's goal "
         "region was entered at least once during training.")
-
-    def write(results, partial):
-        header, rows = time_to_goal_table(results, xs, "hall length", epochs)
-        rep.write(header, rows, notes=[common.budget_note(epochs)], partial=partial)
-        if results:
-            time_to_goal_plot(results, xs, "hall length", epochs, rep.png,
-                              f"point_star, one goal hall ({args.scale} scale, {args.seeds} seeds, 95% CI)")
-
-    def build(x, static):
-        return override(base, {"env.hall_length": float(x), **static})
-
-    def summarize(m, cfg):
-        return common.censored_summary(common.epochs_to_goal(m["goal_hits"], [TARGET_GOAL]), epochs)
-
-    common.sweep(rep, xs, GROUPS, build, summarize, write, args.seeds, args.compile_workers)
-    print(rep.md)
-    return rep.md
+    return time_to_goal_sweep(args, rep, base, xs, epochs, GROUPS,
+                              f"point_star, one goal hall ({args.scale} scale, {args.seeds} seeds, 95% CI)",
+                              goals=[TARGET_GOAL])
 
 
 if __name__ == "__main__":

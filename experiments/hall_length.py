@@ -5,7 +5,6 @@ length: {SAC, SMM K=1} (same program: they differ only in SMM coefficients) and 
 """
 from __future__ import annotations
 
-
 from experiments import common
 from smm_jax import default_config, override
 

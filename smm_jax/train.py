@@ -149,11 +149,12 @@ def make_train(cfg: config_lib.Config, env=None):
         obs = ts.env_state.obs
         k_pi, k_rand = jax.random.split(key)
         z1 = jax.nn.one_hot(ts.z, K)
-        a, _ = sac.act(ts.sac.policy, obs, z1, k_pi)
-        if c.history_prob > 0.0:
+        if c.history_prob > 0.0:   # every env's action from its own policy: snapshots + current (slot H)
             params = jax.tree.map(lambda h, p: jnp.concatenate([h, p[None]]), ts.history, ts.sac.policy)
             a_all, _ = jax.vmap(sac.act, in_axes=(0, None, None, None))(params, obs, z1, k_pi)
             a = a_all[ts.actor, jnp.arange(N)]
+        else:
+            a, _ = sac.act(ts.sac.policy, obs, z1, k_pi)
         return jnp.where(learning, a, jax.random.uniform(k_rand, (N, act_size), minval=-1.0, maxval=1.0))
 
     def env_step(ts: TrainState, learning):

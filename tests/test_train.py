@@ -110,3 +110,13 @@ def test_two_state_smm_reaches_uniform_and_sac_stays_at_the_random_marginal():
     print(f"P(A): SMM {p_a['smm']:.3f}, SAC {p_a['sac']:.3f}, uniform-random policy {random_marginal:.3f}")
     assert abs(p_a["smm"] - 0.5) < 0.05
     assert abs(p_a["sac"] - random_marginal) < 0.03
+
+
+def test_episodes_act_with_historical_snapshots():
+    """history_prob = 1: once snapshots exist, every new episode acts with one of them (slot < H)."""
+    cfg = override(default_config("two_state"), {**TINY, "smm.history_prob": 1.0, "smm.history_size": 3,
+                                                 "env.episode_length": 20})
+    ts, m = jax.jit(make_train(cfg, envs.make("two_state", episode_length=20)))(jax.random.key(0))
+    assert int(ts.history_count) == 6                       # a snapshot after each of the 6 epochs
+    assert np.all(np.asarray(ts.actor) < 3)                 # no episode acts with the current policy
+    assert not bool(np.any(m["nonfinite"]))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -19,7 +20,7 @@ import numpy as np
 
 from envs.fetch_table import BLOCK_REST_Z, TABLE_HALF
 from experiments import common
-from smm_jax import default_config, override
+from smm_jax import adapt, default_config, override
 from smm_jax.train import make_env, make_train
 
 SCALES = {
@@ -53,45 +54,34 @@ def sample_goals(n: int, seed: int = 0) -> np.ndarray:
 
 
 def finetune_config(cfg, episodes: int, num_envs: int = 1):
-    """cfg for goal fine-tuning: the env's sparse goal reward alone (as smm_jax.adapt.finetune_config
-    does for star envs, with task="goal" in place of goal_probs)."""
-    T = make_env(cfg).default_episode_length
-    return override(cfg, {
-        "env.task": "goal", "env.goal_eps": GOAL_EPS,
-        "smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
-        "smm.latent_entropy_coeff": 0.0, "bonus.kind": "none", "smm.history_prob": 0.0,
-        "density.kind": "histogram",   # q(s|z) is unused at c_state = 0; skip the VAE's updates
-        "train.num_envs": num_envs, "train.steps_per_epoch": num_envs * T,
-        "train.total_env_steps": episodes * num_envs * T, "train.learning_starts": 0,
-        "train.batch_size": min(cfg.train.batch_size, num_envs * T)})
+    """cfg for goal fine-tuning: the env's sparse goal reward alone (smm_jax.adapt's overrides, with
+    task="goal" where the star envs set goal_probs)."""
+    over = adapt.finetune_overrides(cfg, episodes, num_envs, make_env(cfg).default_episode_length)
+    return override(cfg, {**over, "env.task": "goal", "env.goal_eps": GOAL_EPS,
+                          "density.kind": "histogram"})   # q(s|z) is unused at c_state = 0: skip the VAE
 
 
 def make_finetune(cfg, episodes: int, num_envs: int = 1):
     """``finetune(trained, goal_xyz, key) -> (first_success, metrics)``; ``goal_xyz`` may be traced.
 
-    Grafts the trained SAC / discriminator / history into a fresh trainer state exactly as
-    smm_jax.adapt.make_finetune does; ``first_success`` is the 1-based episode of the first entry
-    into the goal ball, ``episodes + 1`` if never."""
+    As smm_jax.adapt.make_finetune (the same ``graft``), with p(z) uniform; ``first_success`` is
+    the 1-based episode of the first entry into the goal ball, ``episodes + 1`` if never."""
     ft_cfg = finetune_config(cfg, episodes, num_envs)
     base_env = make_env(ft_cfg)
 
     def finetune(trained, goal, key):
         train = make_train(ft_cfg, base_env.with_goal(goal))
-        ts = train.init(key)
-        ts = ts.replace(sac=trained.sac, disc=trained.disc, disc_opt=trained.disc_opt,
-                        history=trained.history, history_count=trained.history_count,
-                        z_logits=jnp.zeros_like(trained.z_logits))
-        ts = ts.replace(z=jax.random.categorical(jax.random.fold_in(key, 1), ts.z_logits, shape=ts.z.shape))
+        ts = adapt.graft(train.init(key), trained, jnp.zeros_like(trained.z_logits), key)
         ts, m = jax.lax.scan(lambda s, _: train.epoch(s), ts, None, length=train.num_epochs)
-        hit = m["goal_hits"][:, 0] > 0
-        return jnp.where(jnp.any(hit), jnp.argmax(hit) + 1, episodes + 1), m
+        return adapt.first_success(m["goal_hits"][:, 0], episodes), m
 
     finetune.config = ft_cfg
     return finetune
 
 
-def run_method(cfg, goals: np.ndarray, episodes: int, seeds: int, log) -> dict:
-    """Trains ``seeds`` agents of ``cfg`` and fine-tunes each on every goal: one compiled program."""
+def prepare_method(cfg, goals: np.ndarray, episodes: int, seeds: int) -> dict:
+    """Compiles training ``seeds`` agents of ``cfg`` and fine-tuning each on every goal as one
+    program (thread-safe, so methods can compile at once)."""
     train = make_train(cfg)
     finetune = make_finetune(cfg, episodes)
     goals_j = jnp.asarray(goals)
@@ -102,18 +92,22 @@ def run_method(cfg, goals: np.ndarray, episodes: int, seeds: int, log) -> dict:
         first, _ = jax.vmap(lambda g, k: finetune(ts, g, k))(goals_j, jax.random.split(k_ft, len(goals)))
         return first, m["r_env"], m["obs_mean"]
 
-    fn = jax.jit(jax.vmap(one_seed))
     keys = jax.random.split(jax.random.key(0), seeds)
     t0 = time.perf_counter()
-    compiled = fn.lower(keys).compile()
-    compile_s = time.perf_counter() - t0
+    compiled = jax.jit(jax.vmap(one_seed)).lower(keys).compile()
+    return {"compiled": compiled, "keys": keys, "compile_s": time.perf_counter() - t0, "cfg": cfg,
+            "goals": len(goals), "episodes": episodes}
+
+
+def execute_method(p: dict, log) -> dict:
     t0 = time.perf_counter()
-    first, r_env, obs_mean = jax.tree.map(np.asarray, jax.block_until_ready(compiled(keys)))
+    first, r_env, obs_mean = jax.tree.map(np.asarray, jax.block_until_ready(p["compiled"](p["keys"])))
     run_s = time.perf_counter() - t0
-    log(f"  compile {compile_s:.1f} s, run {run_s:.1f} s")
+    log(f"  compile {p['compile_s']:.1f} s, run {run_s:.1f} s")
+    cfg = p["cfg"]
     T = cfg.env.kwargs().get("episode_length", 50)
-    steps = cfg.train.total_env_steps + len(goals) * episodes * T
-    return {"first": first, "r_env": r_env, "obs_mean": obs_mean, "compile_s": compile_s, "run_s": run_s,
+    steps = cfg.train.total_env_steps + p["goals"] * p["episodes"] * T
+    return {"first": first, "r_env": r_env, "obs_mean": obs_mean, "compile_s": p["compile_s"], "run_s": run_s,
             "env_steps": steps}
 
 
@@ -164,16 +158,23 @@ def main(argv=None):
         if results:
             plot(results, goals, E, args)
 
+    pool = ThreadPoolExecutor(args.compile_workers) if args.compile_workers > 1 else None
+    futures = {lab: pool.submit(prepare_method, override(base, over), goals, E, args.seeds) if pool else None
+               for lab, over in methods.items()}
     for lab, over in methods.items():
         log(f"fetch_goals: {lab}")
-        cfg = override(base, over)
-        r = run_method(cfg, goals, E, args.seeds, log)
+        fut = futures[lab]
+        p = fut.result() if fut else prepare_method(override(base, over), goals, E, args.seeds)
+        r = execute_method(p, log)
+        del p
         results[lab] = r
         rep.compile_s += r["compile_s"]
         rep.run_s += r["run_s"]
         rep.env_steps += args.seeds * r["env_steps"]
         rep.runs += args.seeds
         write(partial=lab != list(methods)[-1])
+    if pool:
+        pool.shutdown()
     print(rep.md)
     return rep.md
 

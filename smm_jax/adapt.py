@@ -23,23 +23,48 @@ def pz_posterior(successes, trials, prior_logits=None):
     return jax.nn.log_softmax(logits)
 
 
+def finetune_overrides(cfg: config_lib.Config, episodes: int, num_envs: int, episode_length: int) -> dict:
+    """The dotted overrides that turn ``cfg`` into SAC on the env's reward alone, for ``episodes``
+    episodes of ``episode_length`` steps in ``num_envs`` envs: no SMM terms, no bonus, no historical
+    policies, learning from the first step. The caller adds what makes the env's reward the new
+    task (``env.goal_probs`` for the star envs, ``env.task = "goal"`` for fetch_table)."""
+    T = episode_length
+    return {"smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
+            "smm.latent_entropy_coeff": 0.0, "bonus.kind": "none", "smm.history_prob": 0.0,
+            "train.num_envs": num_envs, "train.steps_per_epoch": num_envs * T,
+            "train.total_env_steps": episodes * num_envs * T,
+            "train.learning_starts": 0,          # the trained policy acts from the first step
+            "train.batch_size": min(cfg.train.batch_size, num_envs * T)}
+
+
 def finetune_config(cfg: config_lib.Config, goal: int, episodes: int, num_envs: int = 1,
                     episode_length: int | None = None) -> config_lib.Config:
     """cfg for fine-tuning on goal ``goal`` alone: p*(s) puts all mass on that goal."""
     import envs  # noqa: PLC0415
 
-    num_goals = envs.make(cfg.env.name, **cfg.env.kwargs()).num_goals
-    if not 0 <= goal < num_goals:
-        raise config_lib.ConfigError(f"goal must be in [0, {num_goals}) for {cfg.env.name}; got {goal}")
-    T = episode_length or envs.make(cfg.env.name, **cfg.env.kwargs()).default_episode_length
-    probs = [1.0 if i == goal else 0.0 for i in range(num_goals)]
-    return config_lib.override(cfg, {
-        "env.goal_probs": probs, "smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
-        "smm.latent_entropy_coeff": 0.0, "bonus.kind": "none", "smm.history_prob": 0.0,
-        "train.num_envs": num_envs, "train.steps_per_epoch": num_envs * T,
-        "train.total_env_steps": episodes * num_envs * T,
-        "train.learning_starts": 0,          # the trained policy acts from the first step
-        "train.batch_size": min(cfg.train.batch_size, num_envs * T)})
+    env = envs.make(cfg.env.name, **cfg.env.kwargs())
+    if not 0 <= goal < env.num_goals:
+        raise config_lib.ConfigError(f"goal must be in [0, {env.num_goals}) for {cfg.env.name}; got {goal}")
+    probs = [1.0 if i == goal else 0.0 for i in range(env.num_goals)]
+    over = finetune_overrides(cfg, episodes, num_envs, episode_length or env.default_episode_length)
+    return config_lib.override(cfg, {"env.goal_probs": probs, **over})
+
+
+def graft(ts, trained, z_logits, key):
+    """A fresh trainer state ``ts`` carrying ``trained``'s SAC, discriminator and historical
+    policies, with p(z) = softmax(``z_logits``) and the first episodes' skills redrawn from it (the
+    fresh state drew them from the uniform p(z))."""
+    ts = ts.replace(sac=trained.sac, disc=trained.disc, disc_opt=trained.disc_opt,
+                    history=trained.history, history_count=trained.history_count,
+                    z_logits=jnp.asarray(z_logits, jnp.float32))
+    return ts.replace(z=jax.random.categorical(jax.random.fold_in(key, 1), ts.z_logits, shape=ts.z.shape))
+
+
+def first_success(goal_hits, episodes: int):
+    """1-based epoch (= episode when an epoch is one episode) of the first nonzero ``goal_hits``
+    (shape (epochs,)); ``episodes + 1`` if none."""
+    hit = goal_hits > 0
+    return jnp.where(jnp.any(hit), jnp.argmax(hit) + 1, episodes + 1)
 
 
 def make_finetune(cfg: config_lib.Config, goal: int, episodes: int, num_envs: int = 1):
@@ -54,16 +79,9 @@ def make_finetune(cfg: config_lib.Config, goal: int, episodes: int, num_envs: in
     train = make_train(ft_cfg)
 
     def finetune(trained, z_logits, key):
-        ts = train.init(key)
-        ts = ts.replace(sac=trained.sac, disc=trained.disc, disc_opt=trained.disc_opt,
-                        history=trained.history, history_count=trained.history_count,
-                        z_logits=jnp.asarray(z_logits, jnp.float32))
-        # the first episodes' skills were drawn from the uniform p(z) at init: redraw them
-        ts = ts.replace(z=jax.random.categorical(jax.random.fold_in(key, 1), ts.z_logits, shape=ts.z.shape))
+        ts = graft(train.init(key), trained, z_logits, key)
         ts, m = jax.lax.scan(lambda s, _: train.epoch(s), ts, None, length=train.num_epochs)
-        hit = m["goal_hits"][:, goal] > 0
-        first = jnp.where(jnp.any(hit), jnp.argmax(hit) + 1, episodes + 1)
-        return ts, first, m
+        return ts, first_success(m["goal_hits"][:, goal], episodes), m
 
     finetune.config, finetune.train = ft_cfg, train
     return finetune

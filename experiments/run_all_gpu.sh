@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# All five paper-figure experiments at paper scale, for ONE device call (10 min limit) on one GPU.
+# All six paper-figure experiments at paper scale, for ONE device call (10 min limit) on one GPU.
 #
 #   bash experiments/run_all_gpu.sh [OUT_DIR]      (default: $OUT if set, else experiments/results)
+#   NAMES="two_state ant" bash experiments/run_all_gpu.sh    (a subset)
 #
-# The five run at the same time: their cost is mostly XLA compilation (CPU, single-threaded per
+# They run at the same time: their cost is mostly XLA compilation (CPU, single-threaded per
 # program; 3 compile threads each on a 16-core host) and latency-bound small kernels (8-50 envs x
 # 20 seeds), so they share the GPU well. Each has a time limit (LIMIT, default 540 s); every script
 # rewrites its table after each program, so a figure cut off by its limit keeps what it measured,
@@ -16,7 +17,7 @@ PY="${PYTHON:-python}"
 mkdir -p "$OUT_DIR"
 export XLA_PYTHON_CLIENT_PREALLOCATE=false   # five processes share one GPU's memory
 "$PY" -c 'import jax; print("devices:", jax.devices())'
-NAMES=(two_state hall_length num_halls ablation ant)
+read -r -a NAMES <<< "${NAMES:-two_state hall_length num_halls ablation ant fetch_goals}"
 pids=()
 for name in "${NAMES[@]}"; do
   timeout --kill-after=10 "$LIMIT" "$PY" -m "experiments.$name" --scale paper --compile-workers 3 \

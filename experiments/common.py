@@ -48,7 +48,8 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
     p.add_argument("--epochs", type=int, default=None, help="override the scale's epoch budget")
     p.add_argument("--compile-workers", type=int, default=1,
                    help="groups compiled at once in threads (default 1; a GPU host with many cores: 3-4)")
-    p.add_argument("--out", type=Path, default=RESULTS, help=f"output folder (default {RESULTS})")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"output folder (default: {RESULTS} at paper scale, {RESULTS / 'smoke'} at smoke scale)")
     args = p.parse_args(argv)
     if args.seeds is None:
         args.seeds = default_seeds[args.scale]
@@ -56,6 +57,8 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
         p.error("--seeds must be >= 1")
     if args.epochs is not None and args.epochs < 1:
         p.error("--epochs must be >= 1")
+    if args.out is None:
+        args.out = RESULTS if args.scale == "paper" else RESULTS / "smoke"
     args.name = name
     args.command = " ".join(["python -m", f"experiments.{name}"] + list(sys.argv[1:] if argv is None else argv))
     args.out.mkdir(parents=True, exist_ok=True)

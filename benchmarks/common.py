@@ -34,11 +34,15 @@ def timed(fn, *args, repeats: int = 3):
 
 
 def record(name: str, results: dict, summary: str) -> Path:
-    """Writes results/NAME-<date>.json and appends one line to RESULTS.md."""
+    """Writes results/NAME-<date>.json (NAME-<date>-<n>.json for the n-th run of a day, so an
+    earlier run is never overwritten) and appends one line to RESULTS.md."""
     today = datetime.date.today().isoformat()
     payload = {"benchmark": name, "date": today, "machine": machine(),
                "command": " ".join([Path(sys.executable).name] + sys.argv), "results": results}
     out = HERE / "results" / f"{name}-{today}.json"
+    n = 2
+    while out.exists():
+        out, n = HERE / "results" / f"{name}-{today}-{n}.json", n + 1
     out.parent.mkdir(exist_ok=True)
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(payload, indent=2))

@@ -4,6 +4,11 @@
 loss (alpha = 0), the "no action entropy" ablation of Fig. 6a. Time-limit truncation needs no mask
 here: the trainer stores the true last observation s' of a truncated episode (not the reset one),
 so the target bootstraps from it, and only a real termination (done) cuts the bootstrap.
+
+One update takes the critic's and the actor's gradients from the same parameters and then steps
+both (as rlkit's SAC, which the paper's released code builds on, does), rather than the actor
+seeing the just-updated critic: the two gradients are independent, so XLA can compute them at the
+same time (on 2 CPU cores: an update in ~2.0 ms instead of ~2.5-2.9 ms at 256x256, batch 128).
 """
 from __future__ import annotations
 
@@ -83,10 +88,12 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
 
     def update(st: SACState, b: Batch, key):
         kc, ka = jax.random.split(key)
+        # Both gradients from the same parameters (as rlkit's SAC, the released code's base):
+        # independent, so XLA may run them at once.
         (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.q, st, b, kc)
+        (lp, logp), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
         upd, q_opt_state = q_opt.update(gq, st.q_opt, st.q)
         st = st.replace(q=optax.apply_updates(st.q, upd), q_opt=q_opt_state)
-        (lp, logp), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
         upd, p_opt_state = policy_opt.update(gp, st.policy_opt, st.policy)
         st = st.replace(policy=optax.apply_updates(st.policy, upd), policy_opt=p_opt_state)
         entropy = -jnp.mean(logp)

@@ -267,10 +267,12 @@ def test_brax_sac_runs_on_point_star(monkeypatch):
     monkeypatch.setattr(jax, "device_put_replicated", device_put_replicated, raising=False)
 
     env = envs.make("point_star")
+    # num_evals=1: the same training (one epoch after the prefill) and one evaluation after it; 2
+    # added an evaluation before training, which brax compiles separately (~7 s)
     make_policy, params, metrics = sac.train(
         environment=env, num_timesteps=1000, episode_length=100, num_envs=8, num_eval_envs=4,
         batch_size=32, min_replay_size=200, max_replay_size=5000, grad_updates_per_step=1,
-        num_evals=2, seed=0)
+        num_evals=1, seed=0)
     assert "eval/episode_reward" in metrics and np.isfinite(float(metrics["eval/episode_reward"]))
     policy = make_policy(params, deterministic=True)
     a, _ = policy(jnp.zeros(2), jax.random.PRNGKey(0))

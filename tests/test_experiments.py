@@ -5,8 +5,9 @@ The five scripts run as ``python -m experiments.NAME --scale smoke --out DIR`` s
 time (their time is mostly single-threaded XLA compilation: ~20-40 s per program, 10 programs; the
 runs themselves take seconds). They share a persistent compilation cache: ablation's {SAC, SMM K=1}
 program is hall_length's, so it runs after hall_length in the same worker (measured: 12 s instead of
-~40 s). Measured: 7m43 wall / 5m17 CPU on 2 cores shared with other jobs (load ~6); about 3 min on
-2 idle cores.
+~40 s). The XLA flags of conftest.py reach the subprocesses through the environment (they halve
+compile times). Measured alone on 2 cores: 102 s wall / 190 s CPU (170 s / 296 s with XLA's default
+flags); the first file conftest.py's order hands to a worker.
 """
 import os
 import subprocess

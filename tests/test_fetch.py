@@ -43,7 +43,7 @@ def test_gripper_pushes_the_block(sim):
     _, _, _, run = sim
     # back off in -x, lower to the block's height with the fingers closed, push along +x
     _, obs = run([[-1, 0, 0, 1]] * 3 + [[0, 0, -1, 1]] * 6 + [[1, 0, 0, 1]] * 10 + [[0, 0, 0, 1]] * 6)
-    assert obs[-1, 3] > 0.1                                  # moved > 10 cm (measured 0.18)
+    assert obs[-1, 3] > 0.1                                  # moved > 10 cm (measured 0.178; default XLA flags 0.181)
     assert abs(obs[-1, 5] - BLOCK_REST_Z) < 0.01             # still resting flat on the table
 
 

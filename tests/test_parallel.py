@@ -10,7 +10,7 @@ from smm_jax import cli, config, parallel
 
 SCRIPT = textwrap.dedent('''
     import os
-    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=4"
+    os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4"
     import jax, numpy as np
     from smm_jax import default_config, override, make_train
     from smm_jax.parallel import seed_mesh, sharded

@@ -29,8 +29,8 @@ def test_point_star_smm_mixture_covers_more_of_the_maze_than_sac(point_star_runs
     """Same env steps and seeds: SMM (K = 4) visits many more distinct xy bins than SAC."""
     bins = {method: (np.asarray(ts.visits.counts).sum(1) > 0).sum(-1) for method, (ts, _) in point_star_runs.items()}
     print(f"distinct 0.5 m bins visited per seed: SMM K=4 {bins['smm']}, SAC {bins['sac']}")
-    # measured (keys from key 0, 2 CPU cores, conftest's XLA flags): SMM 159/172/140, SAC 53/57/64
-    # (XLA's default flags: SMM 144/199/151, SAC 53/58/64)
+    # measured (keys from key 0, 2 CPU cores, conftest's XLA flags, SAC as of ea45e9c): SMM 152/180/150,
+    # SAC 52/56/64 (XLA's default flags: SMM 156/177/135, SAC 52/57/63)
     assert bins["smm"].min() > 1.8 * bins["sac"].max()
 
 

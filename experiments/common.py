@@ -331,20 +331,30 @@ def sweep(rep: Report, xs: Sequence, groups: Mapping[str, tuple[Mapping, Mapping
             if only is None or x in only:
                 jobs.append((x, gname, build(x, static), variants))
     results: dict = {}
-    pool = ThreadPoolExecutor(workers) if workers > 1 else None
-    try:
-        futures = [pool.submit(prepare, cfg, variants, seeds) if pool else None
-                   for _, _, cfg, variants in jobs]
-        for (x, gname, cfg, variants), fut in zip(jobs, futures):
-            print(f"{rep.args.name}: x={x} group {gname}", file=sys.stderr, flush=True)
-            p = fut.result() if fut else prepare(cfg, variants, seeds)
-            g = rep.add(execute(p))
-            del p
-            for label, m in g["metrics"].items():
-                results.setdefault(label, {})[x] = summarize(m, cfg)
-            write(results, partial=True)
-    finally:
-        if pool:
-            pool.shutdown(wait=False, cancel_futures=True)
+    compiled = compiled_in_order(jobs, lambda job: prepare(job[2], job[3], seeds), workers)
+    for (x, gname, cfg, variants), p in compiled:
+        print(f"{rep.args.name}: x={x} group {gname}", file=sys.stderr, flush=True)
+        g = rep.add(execute(p))
+        del p
+        for label, m in g["metrics"].items():
+            results.setdefault(label, {})[x] = summarize(m, cfg)
+        write(results, partial=True)
     write(results, partial=False)
     return results
+
+
+def compiled_in_order(jobs: Sequence, prepare: Callable, workers: int = 1):
+    """Yields (job, prepare(job)) in the order of ``jobs``; with ``workers`` > 1 that many jobs
+    compile at once in threads (XLA compilation is mostly single-threaded), ahead of the one the
+    caller is running. Unstarted compilations are cancelled if the caller stops early."""
+    if workers <= 1:
+        for job in jobs:
+            yield job, prepare(job)
+        return
+    pool = ThreadPoolExecutor(workers)
+    try:
+        futures = [pool.submit(prepare, job) for job in jobs]
+        for job, fut in zip(jobs, futures):
+            yield job, fut.result()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)

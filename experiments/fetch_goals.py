@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -158,13 +157,11 @@ def main(argv=None):
         if results:
             plot(results, goals, E, args)
 
-    pool = ThreadPoolExecutor(args.compile_workers) if args.compile_workers > 1 else None
-    futures = {lab: pool.submit(prepare_method, override(base, over), goals, E, args.seeds) if pool else None
-               for lab, over in methods.items()}
-    for lab, over in methods.items():
+    compiled = common.compiled_in_order(
+        list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, E, args.seeds),
+        args.compile_workers)
+    for lab, p in compiled:
         log(f"fetch_goals: {lab}")
-        fut = futures[lab]
-        p = fut.result() if fut else prepare_method(override(base, over), goals, E, args.seeds)
         r = execute_method(p, log)
         del p
         results[lab] = r
@@ -173,8 +170,6 @@ def main(argv=None):
         rep.env_steps += args.seeds * r["env_steps"]
         rep.runs += args.seeds
         write(partial=lab != list(methods)[-1])
-    if pool:
-        pool.shutdown()
     print(rep.md)
     return rep.md
 

@@ -2,11 +2,11 @@
 
 One *step* acts in all ``num_envs`` envs at once, stores the transitions, counts the new states in
 the visitation histogram and then does ``updates_per_step`` gradient updates, each: sample a batch
--> VAE step (if q is the VAE) -> discriminator step -> pseudo-reward -> SAC step. An *epoch* is a
-``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. The first ``learning_starts`` env
-steps act uniformly at random, and updates start once that many (and at least one batch) are
-stored; this warm-up is part of the first epoch(s), so one scan body (and one compilation of the
-env step) serves the whole run.
+-> VAE step (if q is the VAE) -> pseudo-reward (with d before its step) -> d step -> SAC step. An
+*epoch* is a ``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. The first
+``learning_starts`` env steps act uniformly at random, and updates start once that many (and at
+least one batch) are stored; this warm-up is part of the first epoch(s), so one scan body (and one
+compilation of the env step) serves the whole run.
 
 The returned ``train`` also carries ``train.init(key)``, ``train.epoch(state)`` and
 ``train.num_epochs``, so a caller can run epoch by epoch (progress, checkpoints) with one compiled
@@ -228,12 +228,15 @@ def make_train(cfg: config_lib.Config, env=None):
             x = b["s2"][..., disc_axes]
 
             def disc_loss(p):
-                return -jnp.mean(log_d_of(disc_net.apply(p, x), b["z"]))
-            ld, g = jax.value_and_grad(disc_loss)(ts.disc)
+                logits = disc_net.apply(p, x)
+                return -jnp.mean(log_d_of(logits, b["z"])), logits
+            # The reward takes log d(z|s) from d *before* its step, as the released code does: it
+            # reuses the loss's forward pass, and the d step and the SAC step then don't depend on
+            # each other, so XLA can run them at the same time.
+            (ld, logits), g = jax.value_and_grad(disc_loss, has_aux=True)(ts.disc)
             upd, disc_opt_state = disc_opt.update(g, ts.disc_opt, ts.disc)
             disc = optax.apply_updates(ts.disc, upd)
-            logits = disc_net.apply(disc, x)        # the updated d, once, for reward and accuracy
-            log_d = log_d_of(logits, b["z"])
+            log_d = log_d_of(jax.lax.stop_gradient(logits), b["z"])
             m["disc_loss"] = ld   # cross-entropy: an estimate of H[z|s]
             m["disc_accuracy"] = jnp.mean(jnp.argmax(logits, -1) == b["z"])
         else:

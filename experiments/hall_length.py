@@ -1,12 +1,15 @@
 """Fig. 2a: point_star with p* on one hallway's goal; epochs until that goal is first reached vs hall length.
 
-SAC, SMM K=1 and SMM K=4 get the same env steps per run (1 epoch = 1k env steps). Groups per hall
-length: {SAC, SMM K=1} (same program: they differ only in SMM coefficients) and {SMM K=4}.
+SAC, SMM K=1, SMM K=4 and the paper's exploration baselines (SAC plus a count, pseudocount or ICM
+bonus) get the same env steps per run (1 epoch = 1k env steps). Programs per hall length: {SAC,
+SMM K=1} (one program: they differ only in SMM coefficients), {SMM K=4}, and one per baseline (the
+bonus kind is static).
 """
 from __future__ import annotations
 
 from experiments import common
 from smm_jax import default_config, override
+from smm_jax.config import METHOD_DEFAULTS
 
 SCALES = {
     "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64)},   # 1 length: compiles dominate
@@ -18,6 +21,8 @@ SAC = {"smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0
 GROUPS = {
     "K=1": ({"smm.num_skills": 1}, {"SAC": SAC, "SMM K=1": {}}),
     "K=4": ({"smm.num_skills": 4}, {"SMM K=4": {}}),
+    **{name: (METHOD_DEFAULTS[name], {label: {}})       # the presets of `smm-jax train --method`
+       for name, label in (("count", "count"), ("pseudocount", "pseudocount"), ("icm", "ICM"))},
 }
 TARGET_GOAL = 0   # goal_probs = (1, 0, 0): all of p*'s mass on hall 0's goal
 
@@ -87,7 +92,10 @@ def main(argv=None):
         f"{epochs} epochs of 1000 env steps ({base.train.num_envs} envs, {base.train.updates_per_step} "
         f"updates per step, nets {list(base.sac.hidden)}, reward scale {base.smm.reward_scale:g}, "
         f"{base.train.learning_starts} warm-up steps of random actions); 'reached' = hall 0's goal "
-        "region was entered at least once during training.")
+        "region was entered at least once during training. Baselines (SAC + coeff x bonus): "
+        + ", ".join(f"{n} coeff {METHOD_DEFAULTS[n]['bonus.coeff']:g}" for n in ("count", "pseudocount", "icm"))
+        + " (count: 1/sqrt(N(s)) from the visitation histogram; pseudocount: from the VAE's "
+        "prediction gain; ICM: forward-model error).")
     return time_to_goal_sweep(args, rep, base, xs, epochs, GROUPS,
                               f"point_star, one goal hall ({args.scale} scale, {args.seeds} seeds, 95% CI)",
                               goals=[TARGET_GOAL])

@@ -24,7 +24,7 @@ WORKERS = [["hall_length", "ablation"], ["ant", "two_state", "num_halls"]]
 EXPECTED = {
     "two_state": ("| method | final P(A) [95% CI] |", [("SMM (K=1)", None), ("SAC", None)]),
     "hall_length": ("| method | hall length | reached |",
-                    [(m, "5") for m in ("SAC", "SMM K=1", "SMM K=4")]),
+                    [(m, "5") for m in ("SAC", "SMM K=1", "SMM K=4", "count", "pseudocount", "ICM")]),
     "num_halls": ("| method | halls | fraction of goals visited",
                   [(m, "3") for m in ("SAC", "SMM K=1", "SMM K=2")]),
     "ablation": ("| method | hall length | reached |",

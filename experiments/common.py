@@ -294,7 +294,8 @@ def censored_plot(ax, xs: Sequence, summaries: Sequence[dict], label: str, budge
     line = ax.errorbar(x, mean, yerr=err, label=label, capsize=3, marker="o", **kw)[0]
     cens = np.array([s["censored"] for s in summaries])
     if cens.any():
-        ax.plot(x[cens], mean[cens], ls="", marker="o", ms=9, mfc="white", mec=line.get_color())
+        ax.plot(x[cens], mean[cens], ls="", marker="o", ms=9, mfc="white", mec=line.get_color(),
+                color=line.get_color())   # an explicit colour keeps the cycle for the next method
     ax.axhline(budget, color="0.6", ls=":", lw=1)
     return line
 

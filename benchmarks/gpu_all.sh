@@ -20,7 +20,7 @@ run() {   # run LIMIT_SECONDS NAME ARGS...
 run 300 env_throughput --n 1 64 1024 4096 16384 --steps 100
 run 400 overhead --n 1 64 1024 4096 16384 --envs point_star ant_star
 run 400 seed_scaling --seeds 1 8 64
-run 400 seed_scaling --seeds 1 8 64 256 --set train.num_envs=16 train.updates_per_step=1
+run 400 seed_scaling --seeds 1 8 64 256 --set train.num_envs=16 train.updates_per_step=1 train.steps_per_epoch=1024
 # the 1M-step target: 8 seeds, 1 update per env step (N=8 envs, 8 updates per vector step), K=4 histogram
 run 400 seed_scaling --seeds 1 8 --set train.updates_per_step=8
 run 300 compile_time --envs point_star ant_star --whole

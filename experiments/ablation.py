@@ -29,7 +29,7 @@ def main(argv=None):
     args = common.parse_args("ablation", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
-    xs = scale["lengths"]
+    xs = common.settings(args, scale["lengths"])
     base = base_config(scale, epochs)
     rep = common.Report(
         args, "Fig. 6a: ablation of state entropy and action entropy (point_star, one goal hallway)",

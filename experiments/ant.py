@@ -25,7 +25,7 @@ def main(argv=None):
     args = common.parse_args("ant", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
-    xs = scale["lengths"]
+    xs = common.settings(args, scale["lengths"])
     h = list(scale["hidden"])
     base = override(default_config("ant_star", "smm"), {
         "smm.num_skills": 1, "train.steps_per_epoch": scale["steps_per_epoch"],

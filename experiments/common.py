@@ -46,6 +46,9 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
     p.add_argument("--seeds", type=int, default=None,
                    help=f"seeds per setting (default: {', '.join(f'{k} {v}' for k, v in default_seeds.items())})")
     p.add_argument("--epochs", type=int, default=None, help="override the scale's epoch budget")
+    p.add_argument("--at", type=float, nargs="+", default=None, metavar="X",
+                   help="run only these settings (hall lengths; numbers of halls for num_halls) "
+                        "instead of the scale's list")
     p.add_argument("--compile-workers", type=int, default=1,
                    help="groups compiled at once in threads (default 1; a GPU host with many cores: 3-4)")
     p.add_argument("--out", type=Path, default=None,
@@ -59,10 +62,22 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
         p.error("--epochs must be >= 1")
     if args.out is None:
         args.out = RESULTS if args.scale == "paper" else RESULTS / "smoke"
+    args.parser = p
     args.name = name
     args.command = " ".join(["python -m", f"experiments.{name}"] + list(sys.argv[1:] if argv is None else argv))
     args.out.mkdir(parents=True, exist_ok=True)
     return args
+
+
+def settings(args, default: Sequence) -> tuple:
+    """The settings (the x axis) to run: ``--at`` if given, in the type of the scale's own list
+    (an int setting such as the number of halls must be a whole number), else ``default``."""
+    if args.at is None:
+        return tuple(default)
+    kind = type(default[0])
+    if any(kind(x) != x for x in args.at):
+        args.parser.error(f"--at: {args.name}'s settings are {kind.__name__}s like {list(default)} (got {args.at})")
+    return tuple(kind(x) for x in args.at)
 
 
 # ---- machine --------------------------------------------------------------------------------------

@@ -82,7 +82,7 @@ def main(argv=None):
     args = common.parse_args("hall_length", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
-    xs = scale["lengths"]
+    xs = common.settings(args, scale["lengths"])
     base = base_config(scale, epochs)
     rep = common.Report(
         args, "Fig. 2a: epochs to reach the goal hallway vs hall length (point_star)",

@@ -30,7 +30,7 @@ def main(argv=None):
     args = common.parse_args("num_halls", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
-    xs = scale["halls"]
+    xs = common.settings(args, scale["halls"])
     base = base_config(scale, epochs)
     rep = common.Report(
         args, "Fig. 2b: fraction of hallway goals visited during training vs number of halls (point_star)",

@@ -74,3 +74,18 @@ def test_smoke_run_writes_a_table_and_a_plot(smoke_runs, name):
     png = out / f"{name}.png"
     assert png.stat().st_size > 1000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_at_picks_settings_in_the_scales_type_and_rejects_fractions_of_halls(tmp_path, capsys):
+    from experiments import common
+
+    def args(*argv):
+        return common.parse_args("num_halls", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 20})
+
+    assert common.settings(args(), (3, 5, 8)) == (3, 5, 8)
+    picked = common.settings(args("--at", "8", "4"), (3, 5, 8))
+    assert picked == (8, 4) and all(type(x) is int for x in picked)
+    assert common.settings(args("--at", "12.5"), (5.0, 10.0)) == (12.5,)
+    with pytest.raises(SystemExit):
+        common.settings(args("--at", "3.5"), (3, 5, 8))
+    assert "--at: num_halls's settings are ints like [3, 5, 8] (got [3.5])" in capsys.readouterr().err

@@ -17,6 +17,7 @@ import argparse
 import datetime
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -78,6 +79,19 @@ def settings(args, default: Sequence) -> tuple:
     if any(kind(x) != x for x in args.at):
         args.parser.error(f"--at: {args.name}'s settings are {kind.__name__}s like {list(default)} (got {args.at})")
     return tuple(kind(x) for x in args.at)
+
+
+def code_version() -> str:
+    """The git commit the experiment ran from ("+ changes" if the tree differed), or "unknown"."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                             text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown (not a git checkout)"
+    return f"commit {rev}" + (" + uncommitted changes" if dirty else "")
 
 
 # ---- machine --------------------------------------------------------------------------------------
@@ -246,6 +260,7 @@ class Report:
         self.env_steps = 0      # total over all runs (variants x seeds x settings)
         self.runs = 0
         self.machine = machine()
+        self.commit = code_version()
         self.md = args.out / f"{args.name}.md"
         self.png = args.out / f"{args.name}.png"
 
@@ -278,6 +293,7 @@ class Report:
                   f"- wall time: {wall:.0f} s (compile {self.compile_s:.0f} s summed over programs, run {self.run_s:.0f} s)",
                   f"- machine: {self.machine}",
                   f"- date: {datetime.date.today().isoformat()}",
+                  f"- code: {self.commit}",
                   f"- command: `{a.command}`",
                   f"- plot: {self.png.name}", ""]
         _atomic_write(self.md, "\n".join(parts))

@@ -69,7 +69,7 @@ def test_smoke_run_writes_a_table_and_a_plot(smoke_runs, name):
         assert sum(line.startswith(prefix) for line in lines) == 1, (prefix, md)
     assert "PARTIAL" not in md
     for field in ("smoke scale", "seeds per setting: 2", "env steps:", "wall time:", "machine:",
-                  f"command: `python -m experiments.{name} --scale smoke --out"):
+                  "- code: ", f"command: `python -m experiments.{name} --scale smoke --out"):
         assert field in md, field
     png = out / f"{name}.png"
     assert png.stat().st_size > 1000

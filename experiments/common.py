@@ -82,7 +82,7 @@ def settings(args, default: Sequence) -> tuple:
 
 
 def code_version() -> str:
-    """The git commit the experiment ran from ("+ changes" if the tree differed), or "unknown"."""
+    """The git commit the experiment ran from (noting uncommitted changes to tracked files), or "unknown"."""
     root = Path(__file__).resolve().parents[1]
     try:
         rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,

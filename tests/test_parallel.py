@@ -28,8 +28,11 @@ SCRIPT = textwrap.dedent('''
     for _ in range(3):
         ts, m = epoch(ts)
         ts1, m1 = one_epoch(ts1)
+    # 2 seeds per device vs 8 in one vmap: matmuls of other batch sizes sum in another order, and
+    # 3 epochs of training grow that rounding to ~1e-5 (seen: action_entropy, rel. 1.3e-5). A wrong
+    # key or shard would differ at O(1).
     for k in m:
-        np.testing.assert_allclose(np.asarray(m[k], float), np.asarray(m1[k], float), rtol=1e-5, atol=1e-6, err_msg=k)
+        np.testing.assert_allclose(np.asarray(m[k], float), np.asarray(m1[k], float), rtol=1e-4, atol=1e-5, err_msg=k)
     print("sharded == single device over", len(jax.devices()), "devices")
 ''')
 

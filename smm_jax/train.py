@@ -236,7 +236,7 @@ def make_train(cfg: config_lib.Config, env=None):
             (ld, logits), g = jax.value_and_grad(disc_loss, has_aux=True)(ts.disc)
             upd, disc_opt_state = disc_opt.update(g, ts.disc_opt, ts.disc)
             disc = optax.apply_updates(ts.disc, upd)
-            log_d = log_d_of(jax.lax.stop_gradient(logits), b["z"])
+            log_d = log_d_of(logits, b["z"])       # aux output: already outside the gradient
             m["disc_loss"] = ld   # cross-entropy: an estimate of H[z|s]
             m["disc_accuracy"] = jnp.mean(jnp.argmax(logits, -1) == b["z"])
         else:

@@ -50,6 +50,9 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
     p.add_argument("--at", type=float, nargs="+", default=None, metavar="X",
                    help="run only these settings (hall lengths; numbers of halls for num_halls) "
                         "instead of the scale's list")
+    p.add_argument("--groups", nargs="+", default=None, metavar="NAME",
+                   help="run only these groups of methods (the names a run prints, e.g. 'K=4 count'); "
+                        "the table then holds only their rows")
     p.add_argument("--compile-workers", type=int, default=1,
                    help="groups compiled at once in threads (default 1; a GPU host with many cores: 3-4)")
     p.add_argument("--out", type=Path, default=None,
@@ -347,15 +350,30 @@ def budget_note(budget: int, unit: str = "epochs") -> str:
 
 # ---- sweeps over a static setting (hall length, number of halls) --------------------------------
 
+def select_groups(args, groups: Mapping) -> dict:
+    """``groups`` limited to ``--groups`` (all of them without it), in the script's order; an
+    unknown name is a usage error that lists the script's group names."""
+    wanted = getattr(args, "groups", None)
+    if wanted is None:
+        return dict(groups)
+    unknown = [g for g in wanted if g not in groups]
+    if unknown:
+        args.parser.error(f"--groups: {args.name} has no group {', '.join(map(repr, unknown))}; "
+                          f"its groups are {', '.join(map(repr, groups))}")
+    return {g: v for g, v in groups.items() if g in wanted}
+
+
 def sweep(rep: Report, xs: Sequence, groups: Mapping[str, tuple[Mapping, Mapping[str, Mapping]]],
           build: Callable, summarize: Callable, write: Callable, seeds: int, workers: int = 1) -> dict:
     """For each setting x and each group (static overrides, {label: leaf overrides}): builds the
     config ``build(x, static)``, runs the group (one program), stores ``summarize(metrics, cfg)``
     in results[label][x], and calls ``write(results, partial=True)`` so a killed run keeps what it
     measured; finally ``write(results, partial=False)``. A group whose static overrides hold
-    ``"only": [...]`` runs only at those settings. ``workers`` > 1 compiles that many groups at once
-    in threads (compilation is mostly single-threaded; the runs stay one at a time, in order)."""
+    ``"only": [...]`` runs only at those settings; with ``--groups``, only the groups it names run.
+    ``workers`` > 1 compiles that many groups at once in threads (compilation is mostly
+    single-threaded; the runs stay one at a time, in order)."""
     jobs = []
+    groups = select_groups(rep.args, groups)
     for x in xs:
         for gname, (static, variants) in groups.items():
             static = dict(static)

@@ -26,6 +26,8 @@ METHODS = {  # label -> leaf overrides on the SMM config (K = 1)
 
 def main(argv=None):
     args = common.parse_args("two_state", __doc__, argv, SEEDS)
+    if args.groups is not None:
+        args.parser.error("--groups: two_state runs SMM and SAC as one program; it has no groups to choose")
     scale = dict(SCALES[args.scale])
     if args.epochs:
         scale["train.total_env_steps"] = args.epochs * scale["train.steps_per_epoch"]

@@ -89,3 +89,18 @@ def test_at_picks_settings_in_the_scales_type_and_rejects_fractions_of_halls(tmp
     with pytest.raises(SystemExit):
         common.settings(args("--at", "3.5"), (3, 5, 8))
     assert "--at: num_halls's settings are ints like [3, 5, 8] (got [3.5])" in capsys.readouterr().err
+
+
+def test_groups_picks_groups_in_the_scripts_order_and_names_the_allowed_ones(tmp_path, capsys):
+    from experiments import common
+    from experiments.hall_length import GROUPS
+
+    def args(*argv):
+        return common.parse_args("hall_length", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 5})
+
+    assert list(common.select_groups(args(), GROUPS)) == list(GROUPS)
+    assert list(common.select_groups(args("--groups", "icm", "count"), GROUPS)) == ["count", "icm"]
+    with pytest.raises(SystemExit):
+        common.select_groups(args("--groups", "K=4", "rnd"), GROUPS)
+    err = capsys.readouterr().err
+    assert "--groups: hall_length has no group 'rnd'" in err and "'K=1', 'K=4', 'count'" in err

@@ -34,7 +34,8 @@ def main(argv=None):
         "sac.hidden": h, "smm.disc_hidden": h})
     groups = {"500-step episodes": ({"env.episode_length": 500}, {f"{k}, T=500": v for k, v in METHODS.items()})}
     if scale["long_horizon"]:
-        groups["750-step episodes"] = ({"env.episode_length": 750, "only": [xs[0]]},
+        # the paper's long-horizon check is at hall length 3 only (skipped when --at leaves 3 out)
+        groups["750-step episodes"] = ({"env.episode_length": 750, "only": [3.0]},
                                        {f"{k}, T=750": v for k, v in METHODS.items()})
     rep = common.Report(
         args, "Fig. 6b: ant_star, epochs to reach any goal vs hall length",

@@ -30,7 +30,7 @@ def main(argv=None):
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
     xs = common.settings(args, scale["lengths"])
-    base = base_config(scale, epochs)
+    base = common.with_sets(args, base_config(scale, epochs))
     rep = common.Report(
         args, "Fig. 6a: ablation of state entropy and action entropy (point_star, one goal hallway)",
         "SMM relies on both terms: without conditional state entropy, without action entropy, or "

@@ -32,6 +32,7 @@ def main(argv=None):
         "train.total_env_steps": scale["steps_per_epoch"] * epochs, "train.num_envs": scale["num_envs"],
         "train.updates_per_step": scale["updates"], "train.learning_starts": scale["learning_starts"],
         "sac.hidden": h, "smm.disc_hidden": h})
+    base = common.with_sets(args, base)
     groups = {"500-step episodes": ({"env.episode_length": 500}, {f"{k}, T=500": v for k, v in METHODS.items()})}
     if scale["long_horizon"]:
         # the paper's long-horizon check is at hall length 3 only (skipped when --at leaves 3 out)

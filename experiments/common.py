@@ -29,6 +29,7 @@ import jax
 import numpy as np
 
 from smm_jax import config as config_lib
+from smm_jax.cli import UsageError, parse_sets
 from smm_jax.runs.plots import _plt, save_figure
 from smm_jax.train import make_env, make_train
 
@@ -53,6 +54,9 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
     p.add_argument("--groups", nargs="+", default=None, metavar="NAME",
                    help="run only these groups of methods (the names a run prints, e.g. 'K=4 count'); "
                         "the table then holds only their rows")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key of every run, e.g. --set sac.init_alpha=0.1 (repeatable); "
+                        "applied to the script's base config, under the settings of each setting, group and method")
     p.add_argument("--compile-workers", type=int, default=1,
                    help="groups compiled at once in threads (default 1; a GPU host with many cores: 3-4)")
     p.add_argument("--out", type=Path, default=None,
@@ -64,6 +68,10 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
         p.error("--seeds must be >= 1")
     if args.epochs is not None and args.epochs < 1:
         p.error("--epochs must be >= 1")
+    try:
+        args.sets = parse_sets(args.set)
+    except UsageError as e:
+        p.error(str(e))
     if args.out is None:
         args.out = RESULTS if args.scale == "paper" else RESULTS / "smoke"
     args.parser = p
@@ -287,6 +295,9 @@ class Report:
         parts += [f"Paper's claim: {self.claim}", "", f"Setup ({scale}): {self.setup}", "",
                   markdown_table(header, rows), ""]
         parts += [f"- {n}" for n in notes]
+        if getattr(a, "sets", None):
+            parts += ["- config overrides of every run (--set): "
+                      + ", ".join(f"{k}={v}" for k, v in a.sets.items())]
         cache = jax.config.jax_compilation_cache_dir
         if cache:
             parts += [f"- persistent compilation cache on ({cache}): compile times may be cache hits"]
@@ -349,6 +360,16 @@ def budget_note(budget: int, unit: str = "epochs") -> str:
 
 
 # ---- sweeps over a static setting (hall length, number of halls) --------------------------------
+
+def with_sets(args, cfg: config_lib.Config) -> config_lib.Config:
+    """``cfg`` with the ``--set`` overrides; a bad key or value is a usage error naming it."""
+    if not getattr(args, "sets", None):
+        return cfg
+    try:
+        return config_lib.override(cfg, args.sets)
+    except config_lib.ConfigError as e:
+        args.parser.error(f"--set: {e}")
+
 
 def select_groups(args, groups: Mapping) -> dict:
     """``groups`` limited to ``--groups`` (all of them without it), in the script's order; an

@@ -121,6 +121,7 @@ def main(argv=None):
         "train.total_env_steps": sc["steps_per_epoch"] * epochs, "train.learning_starts": sc["learning_starts"],
         "train.batch_size": sc["batch"], "train.updates_per_step": sc["updates"],
         "sac.hidden": h, "smm.disc_hidden": h, "density.vae_hidden": sc["vae"][0], "density.vae_code": sc["vae"][1]})
+    base = common.with_sets(args, base)
     methods = common.select_groups(args, {"SAC": SAC, **{f"SMM K={k}": {"smm.num_skills": k} for k in sc["skills"]}})
     goals = sample_goals(sc["goals"])
     E = sc["episodes"]

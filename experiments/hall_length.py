@@ -83,7 +83,7 @@ def main(argv=None):
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
     xs = common.settings(args, scale["lengths"])
-    base = base_config(scale, epochs)
+    base = common.with_sets(args, base_config(scale, epochs))
     rep = common.Report(
         args, "Fig. 2a: epochs to reach the goal hallway vs hall length (point_star)",
         "only SMM solves the task with long hallways, and mixtures of policies (K=4) solve it faster "

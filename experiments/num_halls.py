@@ -31,7 +31,7 @@ def main(argv=None):
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
     xs = common.settings(args, scale["halls"])
-    base = base_config(scale, epochs)
+    base = common.with_sets(args, base_config(scale, epochs))
     rep = common.Report(
         args, "Fig. 2b: fraction of hallway goals visited during training vs number of halls (point_star)",
         "SAC rarely visits more than 20% of the goals, SMM consistently about 60%, and mixtures of "

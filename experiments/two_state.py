@@ -32,6 +32,7 @@ def main(argv=None):
     if args.epochs:
         scale["train.total_env_steps"] = args.epochs * scale["train.steps_per_epoch"]
     cfg = override(default_config("two_state", "smm"), scale)   # K = 1, U = 8, 64-unit nets, 8 envs
+    cfg = common.with_sets(args, cfg)
     episode = dict(cfg.env.options).get("episode_length", 100)
     random_pa = float(state_marginal(0.5, episode)[0])
     rep = common.Report(

@@ -104,3 +104,22 @@ def test_groups_picks_groups_in_the_scripts_order_and_names_the_allowed_ones(tmp
         common.select_groups(args("--groups", "K=4", "rnd"), GROUPS)
     err = capsys.readouterr().err
     assert "--groups: hall_length has no group 'rnd'" in err and "'K=1', 'K=4', 'count'" in err
+
+
+def test_set_overrides_the_base_config_and_names_a_bad_key(tmp_path, capsys):
+    from experiments import common
+    from smm_jax import default_config
+
+    def args(*argv):
+        return common.parse_args("ablation", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 5})
+
+    cfg = default_config("point_star", "smm")
+    assert common.with_sets(args(), cfg) == cfg
+    got = common.with_sets(args("--set", "sac.init_alpha=0.1", "--set", "env.hall_length=7"), cfg)
+    assert got.sac.init_alpha == 0.1 and dict(got.env.options)["hall_length"] == 7.0
+    with pytest.raises(SystemExit):
+        common.with_sets(args("--set", "sac.init_alpa=0.1"), cfg)
+    assert "--set: unknown config key 'sac.init_alpa'; did you mean 'sac.init_alpha'?" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        args("--set", "sac.init_alpha")
+    assert "expected key=value" in capsys.readouterr().err

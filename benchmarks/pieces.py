@@ -4,7 +4,10 @@ step + U updates) measured the same way. Microseconds per call, best of --repeat
 
 Pieces: env step (EpisodeWrapper, N envs), policy act (N), replay add (N rows into the ring),
 histogram observe (N states, scatter-add), replay sample (B rows, gather), histogram log_prob (B),
-discriminator update (B), SAC update (critic + actor + alpha + polyak, B).
+discriminator update (B), SAC update (critic + actor + alpha + polyak, B), and one dense HxH layer
+on B rows (matmul + bias + relu): the matmul rate this machine gives the updates' shapes. The two
+updates' FLOPs (XLA's cost analysis) over their time, next to that layer's rate, say how close the
+updates run to the matmul bound ("roofline" in the output).
 
     python -m benchmarks.pieces --env point_star
 """
@@ -48,6 +51,13 @@ def per_call(body, carry, iters, repeats):
         jax.block_until_ready(f(carry, jax.random.key(r + 2)))
         best = min(best, time.perf_counter() - t0)
     return 1e6 * best / iters
+
+
+def flops(fn, *args) -> float:
+    """FLOPs of one call of ``fn(*args)``, from XLA's cost analysis of the compiled program."""
+    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+    return float(cost["flops"])
 
 
 def main(argv=None):
@@ -121,6 +131,13 @@ def main(argv=None):
 
     batch = Batch(s_b, jax.nn.one_hot(z_b, K), jnp.zeros((B, act_size)), jnp.zeros(B), s_b, jnp.zeros(B))
     us["sac_update"] = per_call(lambda st, k: sac.update(st, batch, k)[0], ts.sac, a.iters, a.repeats)
+    w, bias = jnp.eye(a.hidden) * 0.5, jnp.zeros(a.hidden)
+    us["dense_layer"] = per_call(lambda x, k: jax.nn.relu(x @ w + bias) + 1e-3, jnp.ones((B, a.hidden)),
+                                 a.iters, a.repeats)
+    mflop = {"disc_update": flops(disc_body, (dp, disc_opt.init(dp)), jax.random.key(0)) / 1e6,
+             "sac_update": flops(lambda st, k: sac.update(st, batch, k)[0], ts.sac, jax.random.key(0)) / 1e6,
+             "dense_layer": 2 * B * a.hidden * a.hidden / 1e6}
+    gflops = {k: v / us[k] * 1e3 for k, v in mflop.items()}   # MFLOP / us = TFLOP/s
 
     # The whole step: one epoch of a iters vector steps, all learning (warm-up = one batch only),
     # and the same with updates switched off (train.updates_per_step=0).
@@ -138,16 +155,22 @@ def main(argv=None):
         return 1e6 * best / a.iters
     us["whole_step_no_updates"] = whole(make_train(override(cfg, {"train.updates_per_step": 0}), env))
     us["whole_train_step"] = whole(train)
-    parts = [k for k in us if not k.startswith("whole")]
+    parts = [k for k in us if not k.startswith("whole") and k != "dense_layer"]
     first_call_s = dict(zip(us, COMPILE.values()))   # insertion order: one entry per measurement
     us["sum_of_pieces"] = sum(us[k] for k in parts)
     res = {"env": a.env, "num_envs": N, "batch_size": B, "hidden": list(H), "skills": K,
            "capacity": a.capacity, "microseconds_per_call": us, "first_call_s": first_call_s,
-           "share_of_sum": {k: us[k] / us["sum_of_pieces"] for k in parts}}
+           "share_of_sum": {k: us[k] / us["sum_of_pieces"] for k in parts},
+           "mflop_per_call": mflop, "gflop_per_s": gflops,
+           "roofline": {k: gflops[k] / gflops["dense_layer"] for k in ("disc_update", "sac_update")}}
+    print("GFLOP/s", {k: round(v) for k, v in gflops.items()}, "of the dense layer's:",
+          {k: round(v, 2) for k, v in res["roofline"].items()}, flush=True)
     for k, v in us.items():
         print(f"{k:22s} {v:9.1f} us   first call {first_call_s.get(k, float('nan')):5.1f} s", flush=True)
     summary = (f"{a.env} N={N} B={B} {a.hidden}x{a.hidden} K={K}, us per call: "
-               + ", ".join(f"{k} {v:.0f}" for k, v in us.items()))
+               + ", ".join(f"{k} {v:.0f}" for k, v in us.items())
+               + "; GFLOP/s: " + ", ".join(f"{k} {v:.0f} ({mflop[k]:.0f} MFLOP)" for k, v in gflops.items())
+               + ", i.e. " + ", ".join(f"{k} at {v:.0%} of the dense layer's rate" for k, v in res["roofline"].items()))
     record(f"pieces_{a.env}_N{N}", res, summary)
     return res
 

@@ -52,11 +52,11 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
                    help="run only these settings (hall lengths; numbers of halls for num_halls) "
                         "instead of the scale's list")
     p.add_argument("--groups", nargs="+", default=None, metavar="NAME",
-                   help="run only these groups of methods (the names a run prints, e.g. 'K=4 count'); "
-                        "the table then holds only their rows")
+                   help="run only these groups of methods (the names a run prints after 'group', e.g. "
+                        "--groups K=4 count); the table then holds only their rows")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key of every run, e.g. --set sac.init_alpha=0.1 (repeatable); "
-                        "applied to the script's base config, under the settings of each setting, group and method")
+                        "applied to the script's base config, under each setting's, group's and method's own")
     p.add_argument("--compile-workers", type=int, default=1,
                    help="groups compiled at once in threads (default 1; a GPU host with many cores: 3-4)")
     p.add_argument("--out", type=Path, default=None,

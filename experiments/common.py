@@ -295,7 +295,7 @@ class Report:
         parts += [f"Paper's claim: {self.claim}", "", f"Setup ({scale}): {self.setup}", "",
                   markdown_table(header, rows), ""]
         parts += [f"- {n}" for n in notes]
-        if getattr(a, "sets", None):
+        if a.sets:
             parts += ["- config overrides of every run (--set): "
                       + ", ".join(f"{k}={v}" for k, v in a.sets.items())]
         cache = jax.config.jax_compilation_cache_dir
@@ -363,7 +363,7 @@ def budget_note(budget: int, unit: str = "epochs") -> str:
 
 def with_sets(args, cfg: config_lib.Config) -> config_lib.Config:
     """``cfg`` with the ``--set`` overrides; a bad key or value is a usage error naming it."""
-    if not getattr(args, "sets", None):
+    if not args.sets:
         return cfg
     try:
         return config_lib.override(cfg, args.sets)
@@ -374,7 +374,7 @@ def with_sets(args, cfg: config_lib.Config) -> config_lib.Config:
 def select_groups(args, groups: Mapping) -> dict:
     """``groups`` limited to ``--groups`` (all of them without it), in the script's order; an
     unknown name is a usage error that lists the script's group names."""
-    wanted = getattr(args, "groups", None)
+    wanted = args.groups
     if wanted is None:
         return dict(groups)
     unknown = [g for g in wanted if g not in groups]

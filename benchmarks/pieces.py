@@ -130,12 +130,14 @@ def main(argv=None):
     us["disc_update"] = per_call(disc_body, (dp, disc_opt.init(dp)), a.iters, a.repeats)
 
     batch = Batch(s_b, jax.nn.one_hot(z_b, K), jnp.zeros((B, act_size)), jnp.zeros(B), s_b, jnp.zeros(B))
-    us["sac_update"] = per_call(lambda st, k: sac.update(st, batch, k)[0], ts.sac, a.iters, a.repeats)
+    def sac_body(st, k):
+        return sac.update(st, batch, k)[0]
+    us["sac_update"] = per_call(sac_body, ts.sac, a.iters, a.repeats)
     w, bias = jnp.eye(a.hidden) * 0.5, jnp.zeros(a.hidden)
     us["dense_layer"] = per_call(lambda x, k: jax.nn.relu(x @ w + bias) + 1e-3, jnp.ones((B, a.hidden)),
                                  a.iters, a.repeats)
     mflop = {"disc_update": flops(disc_body, (dp, disc_opt.init(dp)), jax.random.key(0)) / 1e6,
-             "sac_update": flops(lambda st, k: sac.update(st, batch, k)[0], ts.sac, jax.random.key(0)) / 1e6,
+             "sac_update": flops(sac_body, ts.sac, jax.random.key(0)) / 1e6,
              "dense_layer": 2 * B * a.hidden * a.hidden / 1e6}
     gflops = {k: v / us[k] * 1e3 for k, v in mflop.items()}   # MFLOP / us = TFLOP/s
 

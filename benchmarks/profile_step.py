@@ -1,0 +1,137 @@
+"""Where a train step's device time goes: a jax.profiler trace of one epoch of the seed-scaling
+config (point_star SMM K=4, histogram q, discriminator d), at S vmapped seeds, summarised per
+kernel (GPU) or per XLA op (CPU).
+
+For each S it reports the device time per train step, the number of kernels launched per train
+step, and the top kernels by time with their share. The raw trace (``*.xplane.pb``) is kept under
+``--trace-dir`` so it can be read again with ``jax.profiler.ProfileData.from_file``.
+
+    python -m benchmarks.profile_step --seeds 1 64 --set train.num_envs=16 train.updates_per_step=1 \
+        train.steps_per_epoch=1024
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import jax  # noqa: E402
+
+from benchmarks.common import record  # noqa: E402
+from smm_jax import default_config, make_train, override  # noqa: E402
+
+
+def parse_sets(pairs):
+    out = {}
+    for kv in pairs:
+        k, v = kv.split("=", 1)
+        out[k] = float(v) if "." in v else int(v)
+    return out
+
+
+def kernel_events(xplane: Path):
+    """(name, duration_ns) of every device kernel (GPU stream lines) or, with no GPU plane, of every
+    XLA op the CPU ran (lines named like 'XLA Ops' / thread lines of the host plane)."""
+    prof = jax.profiler.ProfileData.from_file(str(xplane))
+    gpu = [p for p in prof.planes if p.name.startswith("/device:GPU")]
+    out = []
+    if gpu:
+        for plane in gpu:
+            for line in plane.lines:
+                if line.name.startswith("Stream") or "Compute" in line.name:
+                    out += [(ev.name, ev.duration_ns) for ev in line.events]
+        return "gpu", out
+    for plane in prof.planes:
+        if plane.name.startswith("/host:CPU"):
+            for line in plane.lines:
+                for ev in line.events:
+                    # XLA:CPU thunks are named after their HLO instructions (fusion.12, dot.3, ...)
+                    # (containers -- while, conditional, call -- are left out: their bodies are counted)
+                    if (re.match(r"^[a-z_\-]+(\.\d+)*$", ev.name) and not ev.name.startswith("py")
+                            and not re.match(r"^(while|conditional|call)\b", ev.name)):
+                        out.append((ev.name, ev.duration_ns))
+    return "cpu", out
+
+
+def family(name: str) -> str:
+    """Groups kernel names: GEMMs, fusions by kind, scatters, copies, ..."""
+    n = name.lower()
+    for key, fam in (("gemm", "gemm (matmul)"), ("cublas", "gemm (matmul)"), ("cutlass", "gemm (matmul)"),
+                     ("xmma", "gemm (matmul)"), ("dot", "gemm (matmul)"), ("scatter", "scatter"),
+                     ("reduce", "reduction"), ("copy", "copy/memcpy"), ("memcpy", "copy/memcpy"),
+                     ("memset", "copy/memcpy"), ("transpose", "transpose"), ("select", "select"),
+                     ("gather", "gather"), ("dynamic", "dynamic-slice/update"), ("sort", "sort"),
+                     ("rng", "rng"), ("threefry", "rng")):
+        if key in n:
+            return fam
+    return "elementwise/other fusion"
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 8])
+    p.add_argument("--env", default="point_star")
+    p.add_argument("--top", type=int, default=12)
+    p.add_argument("--trace-dir", type=Path, default=None, help="keep the traces here (default: a temp dir)")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides (ints/floats)")
+    a = p.parse_args(argv)
+    cfg = override(default_config(a.env, "smm"), {"smm.num_skills": 4, "density.kind": "histogram",
+                                                  **parse_sets(a.set)})
+    cfg = override(cfg, {"train.learning_starts": cfg.train.batch_size,
+                         "train.total_env_steps": 3 * cfg.train.steps_per_epoch})
+    train = make_train(cfg)
+    steps = cfg.train.steps_per_epoch // cfg.train.num_envs        # train steps per epoch
+    root = a.trace_dir or Path(tempfile.mkdtemp(prefix="smm_profile_"))
+    res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
+           "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "train_steps_per_epoch": steps,
+           "runs": []}
+    for s in a.seeds:
+        ts = jax.jit(jax.vmap(train.init))(jax.random.split(jax.random.key(0), s))
+        epoch = jax.jit(jax.vmap(train.epoch))
+        ts, _ = jax.block_until_ready(epoch(ts))       # compile + the warm-up epoch
+        ts, _ = jax.block_until_ready(epoch(ts))       # one learning epoch untraced
+        d = root / f"S{s}"
+        with jax.profiler.trace(str(d)):
+            ts, _ = jax.block_until_ready(epoch(ts))
+        xplane = sorted(d.rglob("*.xplane.pb"))[-1]
+        kind, evs = kernel_events(xplane)
+        total = sum(t for _, t in evs)
+        by_name = collections.Counter()
+        count = collections.Counter()
+        for name, t in evs:
+            by_name[name] += t
+            count[name] += 1
+        fams = collections.Counter()
+        for name, t in by_name.items():
+            fams[family(name)] += t
+        r = {"seeds": s, "device": kind, "trace": str(xplane),
+             "device_us_per_train_step": total / 1e3 / steps, "kernels_per_train_step": len(evs) / steps,
+             "families": {k: v / total for k, v in fams.most_common()},
+             "top": [{"name": n[:160], "share": t / total, "us_per_train_step": t / 1e3 / steps,
+                      "calls_per_train_step": count[n] / steps} for n, t in by_name.most_common(a.top)]}
+        res["runs"].append(r)
+        print(f"S={s}: {r['device_us_per_train_step']:.0f} us device time and {r['kernels_per_train_step']:.0f} "
+              f"kernels per train step ({kind})")
+        for k, v in r["families"].items():
+            print(f"    {v:6.1%}  {k}")
+        for row in r["top"]:
+            print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['calls_per_train_step']:6.1f}x  "
+                  f"{row['name'][:100]}")
+        del ts, epoch
+    summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_step}/step "
+               f"{'x'.join(map(str, cfg.sac.hidden))}, per train step: " + "; ".join(
+                   f"S={r['seeds']} {r['device_us_per_train_step']:.0f} us device, {r['kernels_per_train_step']:.0f} "
+                   f"kernels, " + ", ".join(f"{k} {v:.0%}" for k, v in list(r["families"].items())[:3])
+                   for r in res["runs"]))
+    print(summary)
+    record("profile_step", res, summary)
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -29,7 +29,11 @@ def main(argv=None):
     p.add_argument("--env", default="point_star")
     p.add_argument("--repeats", type=int, default=2, help="timed epochs after the compiling one")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides (ints/floats)")
+    p.add_argument("--matmul-precision", default=None, choices=["bfloat16", "tensorfloat32", "float32"],
+                   help="jax_default_matmul_precision for the whole run (default: jax's own default)")
     a = p.parse_args(argv)
+    if a.matmul_precision:
+        jax.config.update("jax_default_matmul_precision", a.matmul_precision)
     sets = {}
     for kv in a.set:
         k, v = kv.split("=", 1)
@@ -42,7 +46,7 @@ def main(argv=None):
     ups = spe // cfg.train.num_envs * cfg.train.updates_per_step
     res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
            "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe,
-           "runs": []}
+           "matmul_precision": a.matmul_precision or "default", "runs": []}
     for s in a.seeds:
         keys = jax.random.split(jax.random.key(0), s)
         ts = jax.jit(jax.vmap(train.init))(keys)
@@ -67,7 +71,8 @@ def main(argv=None):
         del ts, epoch
     base = res["runs"][0]
     summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_step}/step "
-               f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}: " + ", ".join(
+               f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}"
+               + (f" matmuls {a.matmul_precision}" if a.matmul_precision else "") + ": " + ", ".join(
                    f"S={r['seeds']} {r['env_steps_per_s']:.0f} steps/s ({r['env_steps_per_s'] / base['env_steps_per_s']:.1f}x"
                    f" S={base['seeds']}, {r['seconds_per_seed_epoch'] * 1000:.0f} ms/seed-epoch, 1M steps each in "
                    f"{r['projected_s_for_1M_env_steps_per_seed']:.0f} s)" for r in res["runs"]))

@@ -227,7 +227,8 @@ def censored_summary(first: np.ndarray, budget: int) -> dict:
     mean, lo, hi = bootstrap_ci(t)
     median = float(np.median(t)) if reached.mean() > 0.5 else None
     return {"reached": int(reached.sum()), "n": int(first.size), "median": median, "mean": mean,
-            "lo": lo, "hi": hi, "censored": bool((~reached).any()), "budget": budget}
+            "lo": lo, "hi": hi, "censored": bool((~reached).any()), "budget": budget,
+            "first": first.astype(int).tolist()}
 
 
 def fmt_censored(s: dict) -> tuple[str, str, str]:

@@ -37,9 +37,11 @@ def base_config(scale: dict, epochs: int, num_halls: int = 3, goal_probs=None):
 
 
 def time_to_goal_table(results, xs, xname: str, budget: int):
-    """Rows (method, x, reached, median, mean [CI]) and the header, from censored summaries."""
-    header = ["method", xname, "reached", "median epochs to goal", "mean epochs to goal [95% CI]"]
-    rows = [[label, f"{x:g}", *common.fmt_censored(by_x[x])]
+    """Rows (method, x, reached, median, mean [CI], per-seed epochs) and the header, from censored
+    summaries; the per-seed column lets tables of separate runs be merged and re-plotted."""
+    header = ["method", xname, "reached", "median epochs to goal", "mean epochs to goal [95% CI]",
+              "epochs per seed (0: never)"]
+    rows = [[label, f"{x:g}", *common.fmt_censored(by_x[x]), " ".join(map(str, by_x[x]["first"]))]
             for label, by_x in results.items() for x in xs if x in by_x]
     return header, rows
 

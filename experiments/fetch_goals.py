@@ -110,19 +110,29 @@ def execute_method(p: dict, log) -> dict:
             "env_steps": steps}
 
 
-def main(argv=None):
-    args = common.parse_args("fetch_goals", __doc__, argv, SEEDS)
-    sc = SCALES[args.scale]
-    epochs = args.epochs or sc["epochs"]
+def base_config(sc: dict, epochs: int):
+    """The training config of a scale (before a method's overrides)."""
     h = list(sc["hidden"])
-    base = override(default_config("fetch_table", "smm"), {
+    return override(default_config("fetch_table", "smm"), {
         "env.episode_length": sc["episode_length"],
         "train.num_envs": sc["num_envs"], "train.steps_per_epoch": sc["steps_per_epoch"],
         "train.total_env_steps": sc["steps_per_epoch"] * epochs, "train.learning_starts": sc["learning_starts"],
         "train.batch_size": sc["batch"], "train.updates_per_step": sc["updates"],
         "sac.hidden": h, "smm.disc_hidden": h, "density.vae_hidden": sc["vae"][0], "density.vae_code": sc["vae"][1]})
-    base = common.with_sets(args, base)
-    methods = common.select_groups(args, {"SAC": SAC, **{f"SMM K={k}": {"smm.num_skills": k} for k in sc["skills"]}})
+
+
+def methods_of(sc: dict) -> dict:
+    """Method name -> config overrides: SAC, then SMM with each of the scale's K."""
+    return {"SAC": SAC, **{f"SMM K={k}": {"smm.num_skills": k} for k in sc["skills"]}}
+
+
+def main(argv=None):
+    args = common.parse_args("fetch_goals", __doc__, argv, SEEDS)
+    sc = SCALES[args.scale]
+    epochs = args.epochs or sc["epochs"]
+    h = list(sc["hidden"])
+    base = common.with_sets(args, base_config(sc, epochs))
+    methods = common.select_groups(args, methods_of(sc))
     goals = sample_goals(sc["goals"])
     E = sc["episodes"]
     marks = [m for m in MARKS if m <= E] or [E]

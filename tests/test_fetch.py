@@ -134,3 +134,30 @@ def test_fig2c_smoke_experiment(tmp_path):
     assert "found ≤ 4 ep" in md
     for png in ("fetch_goals.png", "fetch_goals_scatter.png"):
         assert (tmp_path / png).stat().st_size > 1000
+
+
+def test_fig2c_coverage_numbers_from_block_positions():
+    from experiments import fetch_coverage
+
+    z = 0.425
+    goals = np.array([[0.1, 0.0, z], [0.0, -0.2, z]], np.float32)
+    still = np.zeros((1, 4, 3)) + [0.0, 0.0, z]                      # never moves
+    pushed = np.array([[[0.0, 0.0, z], [0.06, 0.0, z], [0.11, 0.0, z], [0.3, 0.3, z]]])  # 4th: off the table
+    c = fetch_coverage.coverage(np.concatenate([still, pushed]), goals)
+    np.testing.assert_allclose(c["moved"][0.05], [0.0, 0.75])
+    np.testing.assert_allclose(c["moved"][0.10], [0.0, 0.5])
+    np.testing.assert_allclose(c["moved"][0.20], [0.0, 0.25])
+    np.testing.assert_allclose(c["max"], [0.0, np.hypot(0.3, 0.3)], rtol=1e-6)
+    cells = 10 * 14                                                  # the 0.5 x 0.7 m top in 5 cm cells
+    np.testing.assert_allclose(c["cells"], [1 / cells, 3 / cells])  # (0, 0.06, 0.11) fall in 3 cells
+    np.testing.assert_allclose(c["goals"], [0.0, 0.5])               # pushed passed 1 cm from goal 0
+
+
+@pytest.mark.slow
+def test_fig2c_coverage_smoke_experiment(tmp_path):
+    from experiments import fetch_coverage
+
+    md = fetch_coverage.main(["--scale", "smoke", "--groups", "SAC", "--out", str(tmp_path)]).read_text()
+    assert "PARTIAL" not in md and "| SAC |" in md and "goals reached in training" in md
+    assert "steps: the 800 transitions per seed" in md          # 2 epochs x 400 env steps, all kept
+    assert (tmp_path / "fetch_coverage.png").stat().st_size > 1000

@@ -24,14 +24,7 @@ import jax  # noqa: E402
 
 from benchmarks.common import record  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
-
-
-def parse_sets(pairs):
-    out = {}
-    for kv in pairs:
-        k, v = kv.split("=", 1)
-        out[k] = float(v) if "." in v else int(v)
-    return out
+from smm_jax.cli import parse_sets  # noqa: E402
 
 
 def kernel_events(xplane: Path):
@@ -78,7 +71,7 @@ def main(argv=None):
     p.add_argument("--env", default="point_star")
     p.add_argument("--top", type=int, default=12)
     p.add_argument("--trace-dir", type=Path, default=None, help="keep the traces here (default: a temp dir)")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides (ints/floats)")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, as smm-jax train --set")
     a = p.parse_args(argv)
     cfg = override(default_config(a.env, "smm"), {"smm.num_skills": 4, "density.kind": "histogram",
                                                   **parse_sets(a.set)})

@@ -21,6 +21,7 @@ import jax  # noqa: E402
 
 from benchmarks.common import record  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
+from smm_jax.cli import parse_sets  # noqa: E402
 
 
 def main(argv=None):
@@ -28,17 +29,14 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 4, 8])
     p.add_argument("--env", default="point_star")
     p.add_argument("--repeats", type=int, default=2, help="timed epochs after the compiling one")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides (ints/floats)")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, as smm-jax train --set")
     p.add_argument("--matmul-precision", default=None, choices=["bfloat16", "tensorfloat32", "float32"],
                    help="jax_default_matmul_precision for the whole run (default: jax's own default)")
     a = p.parse_args(argv)
     if a.matmul_precision:
         jax.config.update("jax_default_matmul_precision", a.matmul_precision)
-    sets = {}
-    for kv in a.set:
-        k, v = kv.split("=", 1)
-        sets[k] = float(v) if "." in v else int(v)
-    cfg = override(default_config(a.env, "smm"), {"smm.num_skills": 4, "density.kind": "histogram", **sets})
+    cfg = override(default_config(a.env, "smm"), {"smm.num_skills": 4, "density.kind": "histogram",
+                                                  **parse_sets(a.set)})
     cfg = override(cfg, {"train.learning_starts": cfg.train.batch_size,
                          "train.total_env_steps": (a.repeats + 2) * cfg.train.steps_per_epoch})
     train = make_train(cfg)

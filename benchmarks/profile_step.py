@@ -28,8 +28,8 @@ from smm_jax.cli import parse_sets  # noqa: E402
 
 
 def kernel_events(xplane: Path):
-    """(name, duration_ns) of every device kernel (GPU stream lines) or, with no GPU plane, of every
-    XLA op the CPU ran (lines named like 'XLA Ops' / thread lines of the host plane)."""
+    """(name, duration_ns) of every device kernel (the GPU planes' stream lines) or, with no GPU plane,
+    of every XLA:CPU thunk on the host plane's lines."""
     prof = jax.profiler.ProfileData.from_file(str(xplane))
     gpu = [p for p in prof.planes if p.name.startswith("/device:GPU")]
     out = []

@@ -88,12 +88,11 @@ def main(argv=None):
             rows.append([lab] + [f"{c['moved'][t].mean():.3f}" for t in MOVED]
                         + [f"{c['max'].mean():.2f} (max {c['max'].max():.2f})", f"{c['cells'].mean():.3f}",
                            common.fmt_ci(*common.bootstrap_ci(c["goals"]), digits=2), args.seeds])
+        steps = next(iter(results.values()))["cov"]["steps"]      # written after each method: never empty
         rep.write(header, rows, partial=partial, notes=[
             "columns are means over seeds; the block starts at the table centre",
-            f"steps: the {next(iter(results.values()))['cov']['steps']:,} transitions per seed in the buffer "
-            "(all of training)" if results else "steps: none yet"])
-        if results:
-            plot(results, rep.png)
+            f"steps: the {steps:,} transitions per seed in the buffer (all of training)"])
+        plot(results, rep.png)
 
     for lab in methods:
         cfg = override(base, methods[lab])

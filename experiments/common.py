@@ -40,7 +40,9 @@ NOT_REACHED = "not reached"
 
 # ---- command line ---------------------------------------------------------------------------------
 
-def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: Mapping[str, int]):
+def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: Mapping[str, int],
+               extra: Callable[[argparse.ArgumentParser], None] | None = None):
+    """The options every experiment shares; ``extra(parser)`` adds a script's own."""
     p = argparse.ArgumentParser(prog=f"python -m experiments.{name}", description=doc.splitlines()[0])
     p.add_argument("--scale", choices=SCALES, default="smoke",
                    help="smoke: tiny, 2 CPU cores in about a minute (what the tests run); "
@@ -61,6 +63,8 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
                    help="groups compiled at once in threads (default 1; a GPU host with many cores: 3-4)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"output folder (default: {RESULTS} at paper scale, {RESULTS / 'smoke'} at smoke scale)")
+    if extra is not None:
+        extra(p)
     args = p.parse_args(argv)
     if args.seeds is None:
         args.seeds = default_seeds[args.scale]

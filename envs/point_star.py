@@ -18,6 +18,9 @@ never crosses a wall face by more than 0.026 (n_frames=2: 0.06-0.12, soft contac
 Contacts: only agent-vs-wall pairs exist (walls are world geoms: contype 0 / conaffinity 1, the agent
 contype 1 / conaffinity 0), frictionless (condim 1), solref timeconst = 2 * timestep; Newton solver
 with 1 iteration and 4 line-search iterations (more iterations did not reduce penetration).
+``jacobian="sparse"`` (MuJoCo's option) factors the 2x2 mass matrix without a dense Cholesky: the
+same trajectories as the default "dense" in free space; at walls the contact solve's float path
+differs (~1e-3 at impact), walls hold as well (tests/test_envs.py).
 
 Observation: xy (+ xy velocity if obs_velocity). Reward: star.r_goal(xy). done is always 0 (episodes
 end by time limit through brax's EpisodeWrapper). Metrics: goal, x, y, hall (scalars).
@@ -46,7 +49,7 @@ def _is_int(v, lo) -> bool:
 
 
 def star_xml(star: Star, radius: float, mass: float, damping: float, force: float, timestep: float,
-             iterations: int, ls_iterations: int) -> str:
+             iterations: int, ls_iterations: int, jacobian: str = "dense") -> str:
     """MJCF of the point in ``star``'s walls."""
     walls = "\n".join(
         f'    <geom name="wall{k}" type="box" pos="{c[0]:.6f} {c[1]:.6f} 0" size="{h[0]:.6f} {h[1]:.6f} 0.5" '
@@ -54,7 +57,7 @@ def star_xml(star: Star, radius: float, mass: float, damping: float, force: floa
         for k, (c, h, a) in enumerate(star.walls()))
     return f"""<mujoco model="{NAME}">
   <compiler angle="radian"/>
-  <option timestep="{timestep}" gravity="0 0 0" iterations="{iterations}" ls_iterations="{ls_iterations}"/>
+  <option timestep="{timestep}" gravity="0 0 0" iterations="{iterations}" ls_iterations="{ls_iterations}" jacobian="{jacobian}"/>
   <worldbody>
 {walls}
     <body name="agent" pos="0 0 0">
@@ -78,7 +81,8 @@ class PointStar(StarPipelineEnv):
     def __init__(self, num_halls: int = 3, hall_length: float = 10.0, goal_probs=None,
                  episode_length: int = 100, obs_velocity: bool = False, force: float = 200.0,
                  damping: float = 10.0, mass: float = 1.0, n_frames: int = 4, dt: float = 0.01,
-                 iterations: int = 1, ls_iterations: int = 4, reset_noise: float = 0.05):
+                 iterations: int = 1, ls_iterations: int = 4, reset_noise: float = 0.05,
+                 jacobian: str = "dense"):
         c = _envs.check
         c(NAME, "num_halls", _is_int(num_halls, 3), "an integer >= 3")
         c(NAME, "hall_length", _is_num(hall_length) and hall_length > 0, "a positive number")
@@ -89,6 +93,7 @@ class PointStar(StarPipelineEnv):
         c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
         c(NAME, "iterations", _is_int(iterations, 1), "an integer >= 1")
         c(NAME, "ls_iterations", _is_int(ls_iterations, 1), "an integer >= 1")
+        c(NAME, "jacobian", jacobian in ("dense", "sparse"), "'dense' or 'sparse'")
         c(NAME, "reset_noise", _is_num(reset_noise) and 0 <= reset_noise <= 0.5, "a number in [0, 0.5]")
         self.star = Star(num_halls=num_halls, hall_length=float(hall_length), goal_probs=goal_probs, name=NAME)
         # Largest move per physics substep must stay below wall thickness + radius (no CCD in MJX).
@@ -96,7 +101,8 @@ class PointStar(StarPipelineEnv):
         c(NAME, "force", step_max < self.star.wall_thickness + self.radius,
           f"such that force/damping*sqrt(2)*dt/n_frames < {self.star.wall_thickness + self.radius} "
           f"(wall thickness + radius; got {step_max:.3g}): raise n_frames or lower force")
-        self.xml = star_xml(self.star, self.radius, mass, damping, force, dt / n_frames, iterations, ls_iterations)
+        self.xml = star_xml(self.star, self.radius, mass, damping, force, dt / n_frames, iterations, ls_iterations,
+                            jacobian)
         sys = mjcf.loads(self.xml)
         sys = sys.tree_replace({"opt.solver": mujoco.mjtSolver.mjSOL_NEWTON})
         super().__init__(sys=sys, backend="mjx", n_frames=n_frames)

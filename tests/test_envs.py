@@ -79,10 +79,7 @@ def test_star_one_goal_hallway():
 N_ENVS, STEPS = 64, 300
 
 
-@pytest.fixture(scope="module", params=[3, 5])
-def point(request):
-    env = envs.make("point_star", num_halls=request.param)
-
+def _roller(env):
     @jax.jit
     def roll(keys, actions):
         s = jax.vmap(env.reset)(keys)
@@ -91,7 +88,13 @@ def point(request):
             s = jax.vmap(env.step)(s, a)
             return s, (s.obs[:, :2], s.reward, s.metrics["goal"])
         return jax.lax.scan(body, s, actions)[1]
-    return env, roll
+    return roll
+
+
+@pytest.fixture(scope="module", params=[3, 5])
+def point(request):
+    env = envs.make("point_star", num_halls=request.param)
+    return env, _roller(env)
 
 
 def _keys(seed):
@@ -142,6 +145,26 @@ def test_point_determinism(point):
     assert not np.allclose(a, c)
 
 
+def test_point_sparse_jacobian_same_physics(point):
+    """jacobian="sparse": the same trajectories in free space; at the walls the one-iteration
+    contact solve takes a different float path (differences ~1e-3 at impact, which sliding along a
+    wall then grows), so there we check what matters: walls hold and pushes reach the goals."""
+    env, roll = point
+    nh = env.star.num_halls
+    sparse = envs.make("point_star", num_halls=nh, jacobian="sparse")
+    assert 'jacobian="sparse"' in sparse.xml and 'jacobian="dense"' in env.xml
+    roll_s = _roller(sparse)
+    acts = jax.random.uniform(jax.random.PRNGKey(3), (100, N_ENVS, 2), minval=-1, maxval=1)
+    xy_d, xy_s = np.asarray(roll(_keys(4), acts)[0]), np.asarray(roll_s(_keys(4), acts)[0])
+    free = np.all(np.asarray(env.star.signed_distance(jnp.asarray(xy_d))) > 0.05, axis=0)  # (envs,)
+    assert free.mean() > 0.5
+    np.testing.assert_allclose(xy_s[:, free], xy_d[:, free], atol=1e-4)
+    xy, _, goal = roll_s(_keys(0), _push_actions(nh))
+    assert float(env.star.signed_distance(xy).min()) >= -WALL_TOL
+    for i in range(nh):
+        assert bool(jnp.any(goal[:100, i] == i)), f"push along hall {i} did not reach goal {i}"
+
+
 def test_point_attributes():
     env = envs.make("point_star", num_halls=4, hall_length=5.0, obs_velocity=True)
     assert env.num_goals == 4 and env.default_episode_length == 100 and env.density_axes == (0, 1)
@@ -182,6 +205,7 @@ def test_bad_kwargs_name_the_field():
         "goal_probs": dict(goal_probs=(0.5, 0.5)),
         "episode_length": dict(episode_length=0),
         "force": dict(force=5000.0),
+        "jacobian": dict(jacobian="auto"),
     }
     for field, kw in cases.items():
         with pytest.raises(envs.EnvError) as e:

@@ -7,10 +7,12 @@ benchmarks/results/env_throughput-<date>.json and appends one line to benchmarks
 
     python -m benchmarks.env_throughput --n 1 64 1024            # CPU
     python -m benchmarks.env_throughput --n 1 64 1024 4096 16384 # GPU
+    python -m benchmarks.env_throughput --envs point_star point_star:jacobian=sparse   # an A/B of options
 """
 from __future__ import annotations
 
 import argparse
+import ast
 import sys
 from pathlib import Path
 
@@ -24,10 +26,19 @@ import envs  # noqa: E402
 from benchmarks.common import record, timed  # noqa: E402
 
 
-def build(name):
+def build(spec):
+    """``NAME`` or ``NAME:key=value,key=value`` (values as Python literals, else strings)."""
+    name, _, opts = spec.partition(":")
     if name == "brax_ant":
         return brax_envs.get_environment("ant", backend="mjx")
-    return envs.make(name)
+    kw = {}
+    for item in filter(None, opts.split(",")):
+        k, _, v = item.partition("=")
+        try:
+            kw[k] = ast.literal_eval(v)
+        except (ValueError, SyntaxError):
+            kw[k] = v
+    return envs.make(name, **kw)
 
 
 def measure(env, n, steps, repeats):
@@ -50,7 +61,8 @@ def measure(env, n, steps, repeats):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, nargs="+", default=[1, 64, 1024], help="numbers of parallel envs")
-    p.add_argument("--envs", nargs="+", default=["point_star", "ant_star", "brax_ant"])
+    p.add_argument("--envs", nargs="+", default=["point_star", "ant_star", "brax_ant"],
+                   help="env names, each optionally with options: point_star:jacobian=sparse")
     p.add_argument("--steps", type=int, default=100, help="env steps per timed scan")
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--no-record", action="store_true", help="do not write JSON / RESULTS.md")

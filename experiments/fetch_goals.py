@@ -6,8 +6,11 @@ table (away from the block's start in the centre), each trained agent is fine-tu
 reward 1(||s_obj - g|| < eps) alone (the env's ``task="goal"``; no SMM terms, fresh replay buffer,
 z from the uniform p(z), its own reward scale: ``--finetune-reward-scale``, 1 by default, so a
 training scale set with ``--set smm.reward_scale=...`` does not also shrink the goal reward) for a
-number of episodes, and we record the episode in which the block first entered the goal ball. One program per method: train (seeds vmapped), then fine-tune every
-(seed, goal) pair (vmapped; the goal is a traced input through ``FetchTable.with_goal``).
+number of episodes, and we record the episode in which the block first entered the goal ball.
+``--finetune-updates 0`` leaves the trained policy as it is (no gradient updates): the episodes then
+measure the goals that the exploration policy itself visits. One program per method: train (seeds
+vmapped), then fine-tune every (seed, goal) pair (vmapped; the goal is a traced input through
+``FetchTable.with_goal``).
 """
 from __future__ import annotations
 
@@ -38,6 +41,7 @@ MARKS = (10, 50, 100)          # "goals found within N episodes" columns
 GOAL_EPS = 0.05
 MIN_GOAL_DIST = 0.1            # goals at least this far from the block's start (the table centre)
 FINETUNE_REWARD_SCALE = 1.0    # the sparse goal reward's scale in fine-tuning, whatever training used
+FINETUNE_UPDATES = 1           # gradient updates per fine-tuning env step (0: the trained policy only acts)
 
 
 def sample_goals(n: int, seed: int = 0) -> np.ndarray:
@@ -54,20 +58,24 @@ def sample_goals(n: int, seed: int = 0) -> np.ndarray:
     return np.asarray(out, np.float32)
 
 
-def finetune_config(cfg, episodes: int, num_envs: int = 1, reward_scale: float = FINETUNE_REWARD_SCALE):
-    """cfg for goal fine-tuning: the env's sparse goal reward alone, times ``reward_scale``
-    (smm_jax.adapt's overrides, with task="goal" where the star envs set goal_probs)."""
+def finetune_config(cfg, episodes: int, num_envs: int = 1, reward_scale: float = FINETUNE_REWARD_SCALE,
+                    updates: int = FINETUNE_UPDATES):
+    """cfg for goal fine-tuning: the env's sparse goal reward alone, times ``reward_scale``, with
+    ``updates`` gradient updates per env step (smm_jax.adapt's overrides, with task="goal" where the
+    star envs set goal_probs)."""
     over = adapt.finetune_overrides(cfg, episodes, num_envs, make_env(cfg).default_episode_length)
     return override(cfg, {**over, "env.task": "goal", "env.goal_eps": GOAL_EPS, "smm.reward_scale": reward_scale,
+                          "train.updates_per_step": updates,
                           "density.kind": "histogram"})   # q(s|z) is unused at c_state = 0: skip the VAE
 
 
-def make_finetune(cfg, episodes: int, num_envs: int = 1, reward_scale: float = FINETUNE_REWARD_SCALE):
+def make_finetune(cfg, episodes: int, num_envs: int = 1, reward_scale: float = FINETUNE_REWARD_SCALE,
+                  updates: int = FINETUNE_UPDATES):
     """``finetune(trained, goal_xyz, key) -> (first_success, metrics)``; ``goal_xyz`` may be traced.
 
     As smm_jax.adapt.make_finetune (the same ``graft``), with p(z) uniform; ``first_success`` is
     the 1-based episode of the first entry into the goal ball, ``episodes + 1`` if never."""
-    ft_cfg = finetune_config(cfg, episodes, num_envs, reward_scale)
+    ft_cfg = finetune_config(cfg, episodes, num_envs, reward_scale, updates)
     base_env = make_env(ft_cfg)
 
     def finetune(trained, goal, key):
@@ -81,11 +89,12 @@ def make_finetune(cfg, episodes: int, num_envs: int = 1, reward_scale: float = F
 
 
 def prepare_method(cfg, goals: np.ndarray, episodes: int, seeds: int,
-                   finetune_reward_scale: float = FINETUNE_REWARD_SCALE) -> dict:
+                   finetune_reward_scale: float = FINETUNE_REWARD_SCALE,
+                   finetune_updates: int = FINETUNE_UPDATES) -> dict:
     """Compiles training ``seeds`` agents of ``cfg`` and fine-tuning each on every goal as one
     program (thread-safe, so methods can compile at once)."""
     train = make_train(cfg)
-    finetune = make_finetune(cfg, episodes, reward_scale=finetune_reward_scale)
+    finetune = make_finetune(cfg, episodes, reward_scale=finetune_reward_scale, updates=finetune_updates)
     goals_j = jnp.asarray(goals)
 
     def one_seed(key):
@@ -134,10 +143,15 @@ def main(argv=None):
         p.add_argument("--finetune-reward-scale", type=float, default=FINETUNE_REWARD_SCALE, metavar="S",
                        help="scale of the sparse goal reward in fine-tuning (default %(default)g), apart from "
                             "training's smm.reward_scale")
+        p.add_argument("--finetune-updates", type=int, default=FINETUNE_UPDATES, metavar="U",
+                       help="gradient updates per fine-tuning env step (default %(default)s; 0: no updates, "
+                            "the trained policy only acts, so the episodes count goals it visits)")
 
     args = common.parse_args("fetch_goals", __doc__, argv, SEEDS, extra)
     if not args.finetune_reward_scale > 0:
         args.parser.error(f"--finetune-reward-scale must be > 0; got {args.finetune_reward_scale:g}")
+    if args.finetune_updates < 0:
+        args.parser.error(f"--finetune-updates must be >= 0; got {args.finetune_updates}")
     sc = SCALES[args.scale]
     epochs = args.epochs or sc["epochs"]
     h = list(sc["hidden"])
@@ -145,6 +159,7 @@ def main(argv=None):
     methods = common.select_groups(args, methods_of(sc))
     goals = sample_goals(sc["goals"])
     E = sc["episodes"]
+    acting = " (the trained policy only acts)" if args.finetune_updates == 0 else ""
     marks = [m for m in MARKS if m <= E] or [E]
     rep = common.Report(
         args, "Fig. 2c: fetch_table, fraction of goals found vs fine-tuning episodes",
@@ -155,7 +170,8 @@ def main(argv=None):
         f"({sc['num_envs']} envs, {sc['updates']} update per step, nets {h}, VAE density on the block xyz "
         f"{list(sc['vae'])}, reward scale {base.smm.reward_scale:g}); then for each of {len(goals)} goals "
         f"(uniform on the table, >= {MIN_GOAL_DIST} m from the start, fixed across methods and seeds) "
-        f"fine-tuning on {args.finetune_reward_scale:g} * 1(||block - g|| < {GOAL_EPS}) for {E} episodes with 1 env; 'found at N' = "
+        f"fine-tuning on {args.finetune_reward_scale:g} * 1(||block - g|| < {GOAL_EPS}) for {E} episodes with 1 env "
+        f"and {args.finetune_updates} update(s) per step{acting}; 'found at N' = "
         f"fraction of (seed, goal) pairs whose block entered the goal ball within N episodes.")
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     results = {}
@@ -180,7 +196,7 @@ def main(argv=None):
 
     compiled = common.compiled_in_order(
         list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, E, args.seeds,
-                                   args.finetune_reward_scale),
+                                   args.finetune_reward_scale, args.finetune_updates),
         args.compile_workers)
     for lab, p in compiled:
         log(f"fetch_goals: {lab}")

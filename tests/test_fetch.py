@@ -136,7 +136,7 @@ def test_fig2c_smoke_experiment(tmp_path):
         assert (tmp_path / png).stat().st_size > 1000
 
 
-def test_fig2c_finetuning_has_its_own_reward_scale(capsys):
+def test_fig2c_finetuning_has_its_own_reward_scale_and_updates(capsys):
     from experiments import fetch_goals
     from smm_jax import override
 
@@ -145,9 +145,13 @@ def test_fig2c_finetuning_has_its_own_reward_scale(capsys):
     assert cfg.smm.reward_scale == 0.1 and ft.smm.reward_scale == fetch_goals.FINETUNE_REWARD_SCALE == 1.0
     assert ft.env.kwargs()["task"] == "goal" and ft.smm.state_entropy_coeff == 0.0
     assert fetch_goals.finetune_config(cfg, episodes=2, reward_scale=3.0).smm.reward_scale == 3.0
+    assert ft.train.updates_per_step == 1 and fetch_goals.finetune_config(cfg, 2, updates=0).train.updates_per_step == 0
     with pytest.raises(SystemExit):
         fetch_goals.main(["--scale", "smoke", "--finetune-reward-scale", "0"])
     assert "--finetune-reward-scale must be > 0; got 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        fetch_goals.main(["--scale", "smoke", "--finetune-updates", "-1"])
+    assert "--finetune-updates must be >= 0; got -1" in capsys.readouterr().err
 
 
 def test_fig2c_coverage_numbers_from_block_positions():

@@ -18,9 +18,12 @@ never crosses a wall face by more than 0.026 (n_frames=2: 0.06-0.12, soft contac
 Contacts: only agent-vs-wall pairs exist (walls are world geoms: contype 0 / conaffinity 1, the agent
 contype 1 / conaffinity 0), frictionless (condim 1), solref timeconst = 2 * timestep; Newton solver
 with 1 iteration and 4 line-search iterations (more iterations did not reduce penetration).
-``jacobian="sparse"`` (MuJoCo's option) factors the 2x2 mass matrix without a dense Cholesky: the
-same trajectories as the default "dense" in free space; at walls the contact solve's float path
-differs (~1e-3 at impact), walls hold as well (tests/test_envs.py).
+``jacobian="sparse"`` (MuJoCo's option; our default) factors the 2x2 mass matrix without a dense
+Cholesky: raw env steps/s 1.31-1.53x "dense" on an H100 (N = 16..16384, benchmarks/RESULTS.md),
+1.0-1.1x on 2 CPU cores. The same trajectories as "dense" in free space; at walls the contact
+solve's float path differs (~1e-3 at impact) and walls hold as well (tests/test_envs.py). The
+result tables name their commit; those made before "sparse" became the default used "dense"
+(``--set env.jacobian=dense`` reproduces them).
 
 Observation: xy (+ xy velocity if obs_velocity). Reward: star.r_goal(xy). done is always 0 (episodes
 end by time limit through brax's EpisodeWrapper). Metrics: goal, x, y, hall (scalars).
@@ -49,7 +52,7 @@ def _is_int(v, lo) -> bool:
 
 
 def star_xml(star: Star, radius: float, mass: float, damping: float, force: float, timestep: float,
-             iterations: int, ls_iterations: int, jacobian: str = "dense") -> str:
+             iterations: int, ls_iterations: int, jacobian: str = "sparse") -> str:
     """MJCF of the point in ``star``'s walls."""
     walls = "\n".join(
         f'    <geom name="wall{k}" type="box" pos="{c[0]:.6f} {c[1]:.6f} 0" size="{h[0]:.6f} {h[1]:.6f} 0.5" '
@@ -82,7 +85,7 @@ class PointStar(StarPipelineEnv):
                  episode_length: int = 100, obs_velocity: bool = False, force: float = 200.0,
                  damping: float = 10.0, mass: float = 1.0, n_frames: int = 4, dt: float = 0.01,
                  iterations: int = 1, ls_iterations: int = 4, reset_noise: float = 0.05,
-                 jacobian: str = "dense"):
+                 jacobian: str = "sparse"):
         c = _envs.check
         c(NAME, "num_halls", _is_int(num_halls, 3), "an integer >= 3")
         c(NAME, "hall_length", _is_num(hall_length) and hall_length > 0, "a positive number")

@@ -145,21 +145,22 @@ def test_point_determinism(point):
     assert not np.allclose(a, c)
 
 
-def test_point_sparse_jacobian_same_physics(point):
-    """jacobian="sparse": the same trajectories in free space; at the walls the one-iteration
-    contact solve takes a different float path (differences ~1e-3 at impact, which sliding along a
-    wall then grows), so there we check what matters: walls hold and pushes reach the goals."""
+def test_point_dense_jacobian_same_physics(point):
+    """jacobian="dense" (MuJoCo's default; ours is "sparse"): the same trajectories in free space;
+    at the walls the one-iteration contact solve takes a different float path (differences ~1e-3
+    at impact, which sliding along a wall then grows), so there we check what matters: walls hold
+    and pushes reach the goals."""
     env, roll = point
     nh = env.star.num_halls
-    sparse = envs.make("point_star", num_halls=nh, jacobian="sparse")
-    assert 'jacobian="sparse"' in sparse.xml and 'jacobian="dense"' in env.xml
-    roll_s = _roller(sparse)
+    dense = envs.make("point_star", num_halls=nh, jacobian="dense")
+    assert 'jacobian="dense"' in dense.xml and 'jacobian="sparse"' in env.xml
+    roll_d = _roller(dense)
     acts = jax.random.uniform(jax.random.PRNGKey(3), (100, N_ENVS, 2), minval=-1, maxval=1)
-    xy_d, xy_s = np.asarray(roll(_keys(4), acts)[0]), np.asarray(roll_s(_keys(4), acts)[0])
-    free = np.all(np.asarray(env.star.signed_distance(jnp.asarray(xy_d))) > 0.05, axis=0)  # (envs,)
+    xy_s, xy_d = np.asarray(roll(_keys(4), acts)[0]), np.asarray(roll_d(_keys(4), acts)[0])
+    free = np.all(np.asarray(env.star.signed_distance(jnp.asarray(xy_s))) > 0.05, axis=0)  # (envs,)
     assert free.mean() > 0.5
-    np.testing.assert_allclose(xy_s[:, free], xy_d[:, free], atol=1e-4)
-    xy, _, goal = roll_s(_keys(0), _push_actions(nh))
+    np.testing.assert_allclose(xy_d[:, free], xy_s[:, free], atol=1e-4)
+    xy, _, goal = roll_d(_keys(0), _push_actions(nh))
     assert float(env.star.signed_distance(xy).min()) >= -WALL_TOL
     for i in range(nh):
         assert bool(jnp.any(goal[:100, i] == i)), f"push along hall {i} did not reach goal {i}"

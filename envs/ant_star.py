@@ -7,6 +7,9 @@ random actions do not). Physics is brax's mjx ant: timestep 0.01, n_frames 5 (en
 solver with 1 iteration / 4 line-search iterations, Euler damping off. Contacts: feet and torso
 against floor and walls only (the leg capsules pass through walls, as they pass through the floor in
 brax's ant); walls are frictionless (condim 1, priority 1) to keep the constraint count small.
+``jacobian`` is MuJoCo's option ("dense" by default, as brax's ant; "sparse" for an A/B: 8 envs x
+50 random steps on the CPU agree with "dense" to 2e-8 m after one step and 5e-6 m after ten, then
+part as contact dynamics amplify float differences; its speed on a GPU is not yet measured).
 
 Observation: brax ant's observation with the torso position kept, so obs[:2] is torso xy:
 concat(qpos (15), qvel (14)). Reward: star.r_goal(torso xy). done is always 0 (no healthy-z
@@ -41,9 +44,11 @@ def _is_int(v, lo) -> bool:
     return isinstance(v, int) and not isinstance(v, bool) and v >= lo
 
 
-def ant_star_xml(star: Star) -> str:
-    """brax's ant.xml with the star's walls added and the torso made collidable."""
+def ant_star_xml(star: Star, jacobian: str = "dense") -> str:
+    """brax's ant.xml with the star's walls added, the torso made collidable and MuJoCo's
+    ``jacobian`` option set."""
     xml = (epath.resource_path("brax") / "envs/assets/ant.xml").read_text()
+    xml = xml.replace("<option ", f'<option jacobian="{jacobian}" ', 1)
     walls = "\n".join(
         f'    <geom name="wall{k}" type="box" pos="{c[0]:.6f} {c[1]:.6f} {_WALL_HALF_HEIGHT}" '
         f'size="{h[0]:.6f} {h[1]:.6f} {_WALL_HALF_HEIGHT}" euler="0 0 {math.degrees(a):.6f}" contype="0" conaffinity="1" '
@@ -61,19 +66,21 @@ class AntStar(StarPipelineEnv):
 
     def __init__(self, num_halls: int = 3, hall_length: float = 5.0, goal_probs=None,
                  episode_length: int = 500, hall_width: float = 3.0, centre_radius: float = 4.0,
-                 goal_radius: float = 1.0, n_frames: int = 5, reset_noise: float = 0.1):
+                 goal_radius: float = 1.0, n_frames: int = 5, reset_noise: float = 0.1,
+                 jacobian: str = "dense"):
         c = _envs.check
         c(NAME, "num_halls", _is_int(num_halls, 3), "an integer >= 3")
         c(NAME, "hall_length", _is_num(hall_length) and hall_length > 0, "a positive number")
         c(NAME, "episode_length", _is_int(episode_length, 1), "an integer >= 1")
         c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
         c(NAME, "reset_noise", _is_num(reset_noise) and 0 <= reset_noise <= 0.5, "a number in [0, 0.5]")
+        c(NAME, "jacobian", jacobian in ("dense", "sparse"), "'dense' or 'sparse'")
         for f, v in (("hall_width", hall_width), ("centre_radius", centre_radius), ("goal_radius", goal_radius)):
             c(NAME, f, _is_num(v) and v > 0, "a positive number")
         self.star = Star(num_halls=num_halls, hall_length=float(hall_length), hall_width=float(hall_width),
                          centre_radius=float(centre_radius), end_cap=1.0, goal_radius=float(goal_radius),
                          goal_probs=goal_probs, wall_thickness=1.0, name=NAME)
-        self.xml = ant_star_xml(self.star)
+        self.xml = ant_star_xml(self.star, jacobian)
         sys = mjcf.loads(self.xml)
         sys = sys.tree_replace({
             "opt.solver": mujoco.mjtSolver.mjSOL_NEWTON,

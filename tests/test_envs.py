@@ -219,6 +219,9 @@ def test_bad_kwargs_name_the_field():
         envs.make("point_star", num_hals=3)
     with pytest.raises(envs.EnvError, match="ant_star: option 'num_halls'"):
         envs.make("ant_star", num_halls=2.5)
+    with pytest.raises(envs.EnvError, match="ant_star: option 'jacobian' must be 'dense' or 'sparse'"):
+        envs.make("ant_star", jacobian="auto")
+    assert 'jacobian="sparse"' in envs.make("ant_star", jacobian="sparse").xml
     with pytest.raises(envs.EnvError, match="'goal_probs'"):
         Star(goal_probs=(1.0, -0.5, 0.5))
 

@@ -42,6 +42,7 @@ GOAL_EPS = 0.05
 MIN_GOAL_DIST = 0.1            # goals at least this far from the block's start (the table centre)
 FINETUNE_REWARD_SCALE = 1.0    # the sparse goal reward's scale in fine-tuning, whatever training used
 FINETUNE_UPDATES = 1           # gradient updates per fine-tuning env step (0: the trained policy only acts)
+RAW = "fetch_goals_raw.npz"    # per-seed results, written next to the table
 
 
 def sample_goals(n: int, seed: int = 0) -> np.ndarray:
@@ -178,21 +179,19 @@ def main(argv=None):
 
     def write(partial):
         header = ["method"] + [f"found ≤ {m} ep [95% CI]" for m in marks] + ["mean r_env, last epoch", "seeds"]
-        rows = []
-        for lab, r in results.items():
-            per_seed = [(r["first"] <= m).mean(1) for m in marks]        # (seeds,) fractions
-            cells = [common.fmt_ci(*common.bootstrap_ci(p), digits=2) for p in per_seed]
-            rows.append([lab] + cells + [f"{np.mean(r['r_env'][:, -1]):.2f}", args.seeds])
-        rep.write(header, rows, partial=partial, notes=[
+        rep.write(header, table_rows(results, marks), partial=partial, notes=[
             f"found = block centre within {GOAL_EPS} m of the goal at any step; a goal not found counts as "
             f"> {E} episodes (the budget)",
             "r_env: the env's log p* per step (r_goal + r_robot + r_action) in training's last epoch",
             "intervals: bootstrap over seeds of the per-seed fraction of goals found (one seed: no interval)",
             f"env steps count training and fine-tuning ({len(goals)} goals x {E} episodes per seed)",
             f"plots: {rep.png.name} (found vs episodes), fetch_goals_scatter.png (goals coloured by "
-            "episodes to find)"])
+            "episodes to find)",
+            f"per-seed results: {RAW} (per method: first = episode of first success, (seeds, goals); "
+            "r_env, (seeds, epochs)), from which a table of runs made apart can be merged"])
         if results:
             plot(results, goals, E, args)
+            save_raw(results, args.out / RAW)
 
     compiled = common.compiled_in_order(
         list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, E, args.seeds,
@@ -210,6 +209,32 @@ def main(argv=None):
         write(partial=lab != list(methods)[-1])
     print(rep.md)
     return rep.md
+
+
+def table_rows(results: dict, marks) -> list:
+    """One row per method: fraction of goals found within each mark (episodes) with its bootstrap
+    interval over seeds, the last epoch's mean r_env, and the number of seeds."""
+    rows = []
+    for lab, r in results.items():
+        per_seed = [(r["first"] <= m).mean(1) for m in marks]        # (seeds,) fractions
+        cells = [common.fmt_ci(*common.bootstrap_ci(p), digits=2) for p in per_seed]
+        rows.append([lab] + cells + [f"{np.mean(r['r_env'][:, -1]):.2f}", r["first"].shape[0]])
+    return rows
+
+
+def save_raw(results: dict, path) -> None:
+    """The per-seed arrays of every method, as ``LABEL/first`` and ``LABEL/r_env`` in one .npz."""
+    np.savez(path, **{f"{lab}/{k}": np.asarray(r[k]) for lab, r in results.items() for k in ("first", "r_env")})
+
+
+def load_raw(path) -> dict:
+    """``save_raw``'s file back as {label: {"first": ..., "r_env": ...}} (methods in saved order)."""
+    out = {}
+    with np.load(path) as f:
+        for key in f.files:
+            lab, k = key.rsplit("/", 1)
+            out.setdefault(lab, {})[k] = f[key]
+    return out
 
 
 def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:

@@ -134,6 +134,10 @@ def test_fig2c_smoke_experiment(tmp_path):
     assert "found ≤ 4 ep" in md
     for png in ("fetch_goals.png", "fetch_goals_scatter.png"):
         assert (tmp_path / png).stat().st_size > 1000
+    raw = fetch_goals.load_raw(tmp_path / fetch_goals.RAW)     # per-seed arrays: tables merge from them
+    assert list(raw) == ["SAC", "SMM K=4"] and raw["SAC"]["first"].shape == (1, 3)
+    for row in fetch_goals.table_rows(raw, [4]):
+        assert "| " + " | ".join(map(str, row[:2])) + " |" in md
 
 
 def test_fig2c_finetuning_has_its_own_reward_scale_and_updates(capsys):

@@ -17,6 +17,7 @@ import argparse
 import datetime
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -80,7 +81,7 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
         args.out = RESULTS if args.scale == "paper" else RESULTS / "smoke"
     args.parser = p
     args.name = name
-    args.command = " ".join(["python -m", f"experiments.{name}"] + list(sys.argv[1:] if argv is None else argv))
+    args.command = "python -m " + shlex.join([f"experiments.{name}"] + list(sys.argv[1:] if argv is None else argv))
     args.out.mkdir(parents=True, exist_ok=True)
     return args
 

@@ -9,7 +9,8 @@ against floor and walls only (the leg capsules pass through walls, as they pass 
 brax's ant); walls are frictionless (condim 1, priority 1) to keep the constraint count small.
 ``jacobian`` is MuJoCo's option ("dense" by default, as brax's ant; "sparse" for an A/B: 8 envs x
 50 random steps on the CPU agree with "dense" to 2e-8 m after one step and 5e-6 m after ten, then
-part as contact dynamics amplify float differences; its speed on a GPU is not yet measured).
+part as contact dynamics amplify float differences; on one H200 it is 0.89-0.93x dense's raw env
+steps/s at N = 16..8192, benchmarks/README.md, so dense stays the default).
 
 Observation: brax ant's observation with the torso position kept, so obs[:2] is torso xy:
 concat(qpos (15), qvel (14)). Reward: star.r_goal(torso xy). done is always 0 (no healthy-z

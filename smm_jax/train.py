@@ -191,6 +191,11 @@ def make_train(cfg: config_lib.Config, env=None):
                         buffer=buffer, visits=visits, env_steps=ts.env_steps + N, rng=rng)
         return ts, env_metrics
 
+    def no_env_metrics():
+        """env_step's metrics at zero (what the epoch's sums start from)."""
+        return {"return_sum": jnp.zeros(()), "episodes": jnp.zeros(()), "obs_sum": jnp.zeros(obs_size),
+                "goal_hits": jnp.zeros(num_goals), "r_env": jnp.zeros(())}
+
     def log_d_of(logits, z):
         return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
 
@@ -255,22 +260,42 @@ def make_train(cfg: config_lib.Config, env=None):
         m.update(sm)
         return ts.replace(sac=sac_state, disc=disc, disc_opt=disc_opt_state, vae=vae_state, icm=icm_state), m
 
-    def no_updates(ts: TrainState):
-        shapes = jax.eval_shape(lambda t: update(t, jax.random.split(t.rng)[0])[1], ts)
-        return ts, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+    def zeros_like_tree(shapes):
+        return jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
 
+    shapes = {}   # traced once per make_train: tracing the update again costs lowering time
+
+    def no_updates(ts: TrainState):
+        if "update" not in shapes:
+            shapes["update"] = jax.eval_shape(lambda t: update(t, jax.random.split(t.rng)[0])[1], ts)
+        return ts, zeros_like_tree(shapes["update"])
+
+    # Metrics are summed in the scans' carries, not stacked as their outputs and reduced after:
+    # one fused add per step instead of a dynamic-update-slice per metric per step plus the
+    # reductions (fewer kernels per step on a GPU, where the one-seed step is kernel-bound).
     def updates(ts: TrainState):
         if U == 0:   # updates switched off (benchmarks: trainer overhead over the raw env)
             return no_updates(ts)
         rng, key = jax.random.split(ts.rng)
-        ts, um = jax.lax.scan(update, ts.replace(rng=rng), jax.random.split(key, U))
-        return ts, jax.tree.map(jnp.mean, um)
 
-    def train_step(ts: TrainState, _):
+        def one(carry, k):
+            ts, total = carry
+            ts, m = update(ts, k)
+            return (ts, jax.tree.map(jnp.add, total, m)), None
+        (ts, total), _ = jax.lax.scan(one, no_updates(ts.replace(rng=rng)), jax.random.split(key, U))
+        return ts, jax.tree.map(lambda v: v / U, total)
+
+    def step(ts: TrainState):
+        """One env step in every env, then U updates once past the warm-up; (ts, metrics)."""
         learning = ts.env_steps >= warm
         ts, em = env_step(ts, ts.env_steps >= t.learning_starts)
         ts, um = jax.lax.cond(learning, updates, no_updates, ts)
-        return ts, (em, um, learning)
+        return ts, (em, um, learning.astype(jnp.int32))
+
+    def train_step(carry, _):
+        ts, totals = carry
+        ts, m = step(ts)
+        return (ts, jax.tree.map(jnp.add, totals, m)), None
 
     def init(key) -> TrainState:
         key = _raw_key(key)
@@ -300,19 +325,19 @@ def make_train(cfg: config_lib.Config, env=None):
 
     def epoch(ts: TrainState):
         """``steps_per_epoch`` env steps with updates; returns the new state and the epoch's metrics."""
-        ts, (em, um, learned) = jax.lax.scan(train_step, ts, None, length=steps_per_epoch)
-        episodes = jnp.sum(em["episodes"])
-        n_learned = jnp.sum(learned)   # update metrics average over the steps that did update
-        metrics = {k: jnp.sum(v) / jnp.maximum(n_learned, 1) for k, v in um.items()}
+        zeros = (no_env_metrics(), no_updates(ts)[1], jnp.zeros((), jnp.int32))
+        (ts, (em, um, n_learned)), _ = jax.lax.scan(train_step, (ts, zeros), None, length=steps_per_epoch)
+        episodes = em["episodes"]
+        # update metrics average over the steps that did update
+        metrics = {k: v / jnp.maximum(n_learned, 1) for k, v in um.items()}
         metrics.update({
             "updates": n_learned * U,
             "env_steps": ts.env_steps,
             "episodes": episodes,
-            "episode_return": jnp.where(episodes > 0, jnp.sum(em["return_sum"]) / jnp.maximum(episodes, 1),
-                                        jnp.nan),
-            "obs_mean": jnp.sum(em["obs_sum"], axis=0) / (steps_per_epoch * N),
-            "goal_hits": jnp.sum(em["goal_hits"], axis=0),
-            "r_env": jnp.mean(em["r_env"]),
+            "episode_return": jnp.where(episodes > 0, em["return_sum"] / jnp.maximum(episodes, 1), jnp.nan),
+            "obs_mean": em["obs_sum"] / (steps_per_epoch * N),
+            "goal_hits": em["goal_hits"],
+            "r_env": em["r_env"] / steps_per_epoch,
         })
         losses = jnp.stack([metrics[k] for k in ("critic_loss", "actor_loss", "alpha_loss", "disc_loss")]
                            + ([metrics["vae_loss"]] if q.kind == "vae" else [])

@@ -50,6 +50,24 @@ def test_metrics_shapes(tiny, tiny_runs):
     np.testing.assert_allclose(np.asarray(m["reward_latent_entropy"][1:]), np.log(2.0), rtol=1e-5)
 
 
+def test_epoch_metrics_are_totals_of_their_steps(tiny, tiny_runs):
+    """The epoch sums its steps' metrics in the scan's carry: five epochs of 100 steps must add up
+    to one of 500 (the same run, cut at other places), and the sums start afresh each epoch."""
+    cfg, _ = tiny
+    m500 = tiny_runs[0][0]
+    m100 = jax.jit(make_train(override(cfg, {"train.steps_per_epoch": 100}), envs.make("two_state")))(
+        jax.random.split(jax.random.key(0), 2)[0])[1]
+    split = lambda k: np.asarray(m100[k], float).reshape(6, 5, *np.shape(m100[k])[1:])  # noqa: E731
+    for k in ("updates", "episodes"):
+        np.testing.assert_array_equal(split(k).sum(1), np.asarray(m500[k]), err_msg=k)
+    for k in ("obs_mean", "r_env"):
+        np.testing.assert_allclose(split(k).mean(1), np.asarray(m500[k]), rtol=1e-5, atol=1e-6, err_msg=k)
+    # update metrics: means over the steps that updated (epoch 0 of 500 steps has none, 0 then)
+    n = split("updates")
+    crit = (split("critic_loss") * n).sum(1) / np.maximum(n.sum(1), 1)
+    np.testing.assert_allclose(crit, np.asarray(m500["critic_loss"]), rtol=1e-4)
+
+
 def test_vmap_over_seeds_equals_each_seed_alone(tiny_runs):
     alone, together = tiny_runs
     for i, m in enumerate(alone):

@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 
 from benchmarks.common import record  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
+from smm_jax.train import vmap_epoch  # noqa: E402
 
 
 def nbytes(tree) -> int:
@@ -62,7 +63,7 @@ def measured(label: str, seeds: int, epochs: int):
 def measure_here(train, seeds: int, epochs: int):
     keys = jax.random.split(jax.random.key(0), seeds)
     ts = jax.jit(jax.vmap(train.init))(keys)
-    epoch = jax.jit(jax.vmap(train.epoch), donate_argnums=0)
+    epoch = jax.jit(vmap_epoch(train.epoch), donate_argnums=0)
     for _ in range(epochs):
         ts, m = epoch(ts)
     jax.block_until_ready(m)

@@ -24,6 +24,7 @@ import jax  # noqa: E402
 
 from benchmarks.common import record  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
+from smm_jax.train import vmap_epoch  # noqa: E402
 from smm_jax.cli import parse_sets  # noqa: E402
 
 
@@ -85,7 +86,7 @@ def main(argv=None):
            "runs": []}
     for s in a.seeds:
         ts = jax.jit(jax.vmap(train.init))(jax.random.split(jax.random.key(0), s))
-        epoch = jax.jit(jax.vmap(train.epoch))
+        epoch = jax.jit(vmap_epoch(train.epoch))
         ts, _ = jax.block_until_ready(epoch(ts))       # compile + the warm-up epoch
         ts, _ = jax.block_until_ready(epoch(ts))       # one learning epoch untraced
         d = root / f"S{s}"

@@ -22,6 +22,7 @@ import jax  # noqa: E402
 from benchmarks.common import record  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
 from smm_jax.cli import parse_sets  # noqa: E402
+from smm_jax.train import vmap_epoch  # noqa: E402
 
 
 def main(argv=None):
@@ -32,6 +33,9 @@ def main(argv=None):
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, as smm-jax train --set")
     p.add_argument("--matmul-precision", default=None, choices=["bfloat16", "tensorfloat32", "float32"],
                    help="jax_default_matmul_precision for the whole run (default: jax's own default)")
+    p.add_argument("--plain-vmap", action="store_true",
+                   help="jax.vmap(train.epoch) with batched counters (the learning cond becomes a select), "
+                        "instead of smm_jax.train.vmap_epoch: for an A/B")
     a = p.parse_args(argv)
     if a.matmul_precision:
         jax.config.update("jax_default_matmul_precision", a.matmul_precision)
@@ -44,12 +48,13 @@ def main(argv=None):
     ups = spe // cfg.train.num_envs * cfg.train.updates_per_step
     res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
            "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe,
-           "matmul_precision": a.matmul_precision or "default", "runs": []}
+           "matmul_precision": a.matmul_precision or "default",
+           "vmap": "plain jax.vmap" if a.plain_vmap else "vmap_epoch", "runs": []}
     for s in a.seeds:
         keys = jax.random.split(jax.random.key(0), s)
         ts = jax.jit(jax.vmap(train.init))(keys)
         t0 = time.perf_counter()
-        epoch = jax.jit(jax.vmap(train.epoch)).lower(ts).compile()
+        epoch = jax.jit((jax.vmap if a.plain_vmap else vmap_epoch)(train.epoch)).lower(ts).compile()
         compile_s = time.perf_counter() - t0
         ts, _ = jax.block_until_ready(epoch(ts))
         best = float("inf")
@@ -70,7 +75,8 @@ def main(argv=None):
     base = res["runs"][0]
     summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_step}/step "
                f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}"
-               + (f" matmuls {a.matmul_precision}" if a.matmul_precision else "") + ": " + ", ".join(
+               + (f" matmuls {a.matmul_precision}" if a.matmul_precision else "")
+               + (" plain jax.vmap" if a.plain_vmap else "") + ": " + ", ".join(
                    f"S={r['seeds']} {r['env_steps_per_s']:.0f} steps/s ({r['env_steps_per_s'] / base['env_steps_per_s']:.1f}x"
                    f" S={base['seeds']}, {r['seconds_per_seed_epoch'] * 1000:.0f} ms/seed-epoch, 1M steps each in "
                    f"{r['projected_s_for_1M_env_steps_per_seed']:.0f} s)" for r in res["runs"]))

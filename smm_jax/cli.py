@@ -186,6 +186,7 @@ class Runner:
         import jax.numpy as jnp  # noqa: PLC0415
 
         from smm_jax import parallel  # noqa: PLC0415
+        from smm_jax.train import vmap_epoch  # noqa: PLC0415
 
         self.train, self.seeds, self.n = train, list(seeds), len(seeds)
         if self.n == 1:
@@ -197,11 +198,11 @@ class Runner:
             parallel.check_seeds(self.n, mesh)
             self.keys = jax.vmap(jax.random.key)(jnp.asarray(self.seeds, jnp.uint32))
             self.init = parallel.sharded(train.init, mesh)
-            self.epoch = parallel.sharded(train.epoch, mesh)
+            self.epoch = parallel.sharded(train.epoch, mesh, batch=vmap_epoch)
         else:
             self.keys = jax.vmap(jax.random.key)(jnp.asarray(self.seeds, jnp.uint32))
             self.init = jax.jit(jax.vmap(train.init))
-            self.epoch = jax.jit(jax.vmap(train.epoch))
+            self.epoch = jax.jit(vmap_epoch(train.epoch))
 
     def abstract(self):
         import jax  # noqa: PLC0415

@@ -5,7 +5,7 @@ Seeds are independent, so sharding the leading (seed) axis of every input and ou
 communication at all: 8x the seeds on 8 devices in the same wall time. No pmap.
 
     mesh = seed_mesh()                                  # all local devices
-    init, epoch = sharded(train.init, mesh), sharded(train.epoch, mesh)
+    init, epoch = sharded(train.init, mesh), sharded(train.epoch, mesh, batch=vmap_epoch)
     ts = init(keys)                                     # keys: (S,) with S % len(devices) == 0
     ts, metrics = epoch(ts)
 """
@@ -44,7 +44,8 @@ def check_seeds(num_seeds: int, mesh: Mesh) -> None:
         raise ConfigError(f"--seeds must be a multiple of the {n} devices to shard over; got {num_seeds}")
 
 
-def sharded(fn, mesh: Mesh):
-    """``jax.jit(jax.vmap(fn))`` with inputs and outputs split along the seed axis over ``mesh``."""
+def sharded(fn, mesh: Mesh, batch=jax.vmap):
+    """``jax.jit(batch(fn))`` with inputs and outputs split along the seed axis over ``mesh``
+    (``batch``: ``jax.vmap``, or ``smm_jax.train.vmap_epoch`` for the epoch)."""
     spec = NamedSharding(mesh, P("seed"))
-    return jax.jit(jax.vmap(fn), in_shardings=spec, out_shardings=spec)
+    return jax.jit(batch(fn), in_shardings=spec, out_shardings=spec)

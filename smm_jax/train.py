@@ -11,7 +11,7 @@ compilation of the env step) serves the whole run.
 The returned ``train`` also carries ``train.init(key)``, ``train.epoch(state)`` and
 ``train.num_epochs``, so a caller can run epoch by epoch (progress, checkpoints) with one compiled
 ``epoch``; the scan and that loop give the same numbers. ``jax.vmap(train)(keys)`` runs seeds as
-one program; ``jax.vmap(lambda c, k: make_train(c, env)(k))(config.stack(cfg, ...), keys)`` sweeps
+one program (epoch by epoch: ``jax.vmap(train.init)`` and ``vmap_epoch(train.epoch)``); ``jax.vmap(lambda c, k: make_train(c, env)(k))(config.stack(cfg, ...), keys)`` sweeps
 hyperparameters too.
 """
 from __future__ import annotations
@@ -357,3 +357,27 @@ def make_train(cfg: config_lib.Config, env=None):
 
     train.init, train.epoch, train.num_epochs, train.env, train.grid = init, epoch, n_epochs, env, grid
     return train
+
+
+def _counters(ts: TrainState) -> dict:
+    return {"env_steps": ts.env_steps, "epoch": ts.epoch, "history_count": ts.history_count,
+            "ptr": ts.buffer.ptr, "size": ts.buffer.size}
+
+
+def _with_counters(ts: TrainState, c: dict) -> TrainState:
+    return ts.replace(env_steps=c["env_steps"], epoch=c["epoch"], history_count=c["history_count"],
+                      buffer=ts.buffer.replace(ptr=c["ptr"], size=c["size"]))
+
+
+def vmap_epoch(epoch):
+    """``jax.vmap(epoch)`` over a leading seed axis of the TrainState, with its counters (env
+    steps, epoch, history snapshots, replay ring position and size) read from seed 0 and passed in
+    unbatched. They are the same in every seed of a run (they count, they are never drawn), and
+    unbatched they keep the learning/no-learning ``lax.cond`` a cond: with a batched predicate vmap
+    turns it into a ``select`` that runs the updates in warm-up too and selects every updated
+    parameter at every step. ``jax.vmap(train)(keys)`` needs no such help (its counters start
+    unbatched inside the vmap). Inputs and outputs keep the seed axis on every leaf."""
+    def run(ts: TrainState):
+        shared = jax.tree.map(lambda x: x[0], _counters(ts))
+        return jax.vmap(lambda t, c: epoch(_with_counters(t, c)), in_axes=(0, None))(ts, shared)
+    return run

@@ -14,6 +14,7 @@ SCRIPT = textwrap.dedent('''
     import jax, numpy as np
     from smm_jax import default_config, override, make_train
     from smm_jax.parallel import seed_mesh, sharded
+    from smm_jax.train import vmap_epoch
     assert len(jax.devices()) == 4
     cfg = override(default_config("two_state"), {"train.total_env_steps": 1500, "train.steps_per_epoch": 500,
         "train.learning_starts": 500, "train.num_envs": 4, "train.batch_size": 32, "sac.hidden": (16, 16),
@@ -21,8 +22,8 @@ SCRIPT = textwrap.dedent('''
     train = make_train(cfg)
     keys = jax.random.split(jax.random.key(0), 8)
     mesh = seed_mesh()
-    init, epoch = sharded(train.init, mesh), sharded(train.epoch, mesh)
-    one_init, one_epoch = jax.jit(jax.vmap(train.init)), jax.jit(jax.vmap(train.epoch))
+    init, epoch = sharded(train.init, mesh), sharded(train.epoch, mesh, batch=vmap_epoch)
+    one_init, one_epoch = jax.jit(jax.vmap(train.init)), jax.jit(vmap_epoch(train.epoch))
     ts, ts1 = init(keys), one_init(keys)
     assert len(ts.sac.log_alpha.sharding.device_set) == 4
     for _ in range(3):

@@ -68,6 +68,24 @@ def test_epoch_metrics_are_totals_of_their_steps(tiny, tiny_runs):
     np.testing.assert_allclose(crit, np.asarray(m500["critic_loss"]), rtol=1e-4)
 
 
+def test_vmap_epoch_keeps_the_learning_cond(tiny, tiny_runs):
+    """vmap_epoch passes the counters in unbatched, so the learning/no-learning cond stays a cond
+    (plain jax.vmap of the epoch turns it into a select); epoch by epoch it gives the whole run's
+    numbers, with every leaf still per seed."""
+    from smm_jax import vmap_epoch
+    _, train = tiny
+    keys = jax.random.split(jax.random.key(0), 2)
+    ts = jax.jit(jax.vmap(train.init))(keys)
+    assert "cond[" in str(jax.make_jaxpr(vmap_epoch(train.epoch))(ts))
+    assert "cond[" not in str(jax.make_jaxpr(jax.vmap(train.epoch))(ts))
+    epoch, ms = jax.jit(vmap_epoch(train.epoch)), []
+    for _ in range(train.num_epochs):
+        ts, m = epoch(ts)
+        ms.append(m)
+    assert ts.env_steps.shape == (2,) and ts.buffer.size.shape == (2,)
+    _close(jax.tree.map(lambda *x: np.stack(x, 1), *ms), tiny_runs[1], rtol=2e-4, atol=2e-5)
+
+
 def test_vmap_over_seeds_equals_each_seed_alone(tiny_runs):
     alone, together = tiny_runs
     for i, m in enumerate(alone):

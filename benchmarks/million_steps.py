@@ -55,7 +55,8 @@ def main(argv=None):
     steady = time.perf_counter() - t1
     steps_per_s = (done - 1) * spe / max(steady, 1e-9)           # per seed
     projected = compile_and_first + (train.num_epochs - 1) * spe / max(steps_per_s, 1e-9)
-    res = {"vmap": "plain jax.vmap" if args.plain_vmap else "vmap_epoch", "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
+    res = {"vmap": "plain jax.vmap" if args.plain_vmap else "vmap_epoch",
+           "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
            "env_steps_per_seed": train.num_epochs * spe, "epochs_run": done, "compile_and_first_epoch_s": compile_and_first,
            "env_steps_per_s_per_seed": steps_per_s, "env_steps_per_s_total": steps_per_s * args.seeds,
            "updates_per_s_total": steps_per_s * args.seeds, "projected_total_s": projected,

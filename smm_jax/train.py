@@ -11,7 +11,8 @@ compilation of the env step) serves the whole run.
 The returned ``train`` also carries ``train.init(key)``, ``train.epoch(state)`` and
 ``train.num_epochs``, so a caller can run epoch by epoch (progress, checkpoints) with one compiled
 ``epoch``; the scan and that loop give the same numbers. ``jax.vmap(train)(keys)`` runs seeds as
-one program (epoch by epoch: ``jax.vmap(train.init)`` and ``vmap_epoch(train.epoch)``); ``jax.vmap(lambda c, k: make_train(c, env)(k))(config.stack(cfg, ...), keys)`` sweeps
+one program (epoch by epoch: ``jax.vmap(train.init)`` and ``vmap_epoch(train.epoch)``);
+``jax.vmap(lambda c, k: make_train(c, env)(k))(config.stack(cfg, ...), keys)`` sweeps
 hyperparameters too.
 """
 from __future__ import annotations

@@ -33,6 +33,20 @@ def timed(fn, *args, repeats: int = 3):
     return compile_s, best, out
 
 
+def add_plain_vmap_option(p) -> None:
+    """``--plain-vmap``: time ``jax.vmap(train.epoch)`` (batched counters: the learning cond becomes
+    a select) instead of ``smm_jax.vmap_epoch``, for an A/B."""
+    p.add_argument("--plain-vmap", action="store_true",
+                   help="jax.vmap(train.epoch) with batched counters (the learning cond becomes a select), "
+                        "instead of smm_jax.train.vmap_epoch: for an A/B")
+
+
+def seeds_epoch(train, plain_vmap: bool):
+    """The epoch over a leading seed axis: ``vmap_epoch`` (default) or plain ``jax.vmap``."""
+    from smm_jax.train import vmap_epoch  # noqa: PLC0415
+    return (jax.vmap if plain_vmap else vmap_epoch)(train.epoch)
+
+
 def record(name: str, results: dict, summary: str) -> Path:
     """Writes results/NAME-<date>.json (NAME-<date>-<n>.json for the n-th run of a day, so an
     earlier run is never overwritten) and appends one line to RESULTS.md."""

@@ -14,9 +14,8 @@ import time
 
 import jax
 
-from benchmarks.common import record
+from benchmarks.common import add_plain_vmap_option, record, seeds_epoch
 from smm_jax import default_config, make_train, override
-from smm_jax.train import vmap_epoch
 
 
 def main(argv=None):
@@ -28,9 +27,7 @@ def main(argv=None):
     p.add_argument("--hidden", type=int, default=300)
     p.add_argument("--seconds", type=float, default=240.0, help="stop after this much steady state")
     p.add_argument("--capacity", type=int, default=1_000_000, help="replay capacity per seed")
-    p.add_argument("--plain-vmap", action="store_true",
-                   help="jax.vmap(train.epoch) with batched counters (the learning cond becomes a select), "
-                        "instead of smm_jax.train.vmap_epoch: for an A/B")
+    add_plain_vmap_option(p)
     args = p.parse_args(argv)
     n = args.num_envs
     spe = (args.steps_per_epoch // n) * n
@@ -43,7 +40,7 @@ def main(argv=None):
     keys = jax.random.split(jax.random.key(0), args.seeds)
     t0 = time.perf_counter()
     ts = jax.jit(jax.vmap(train.init))(keys)
-    epoch = jax.jit((jax.vmap if args.plain_vmap else vmap_epoch)(train.epoch))
+    epoch = jax.jit(seeds_epoch(train, args.plain_vmap))
     ts, m = epoch(ts)
     jax.block_until_ready(m)
     compile_and_first = time.perf_counter() - t0

@@ -19,10 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
 
-from benchmarks.common import record  # noqa: E402
+from benchmarks.common import add_plain_vmap_option, record, seeds_epoch  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
 from smm_jax.cli import parse_sets  # noqa: E402
-from smm_jax.train import vmap_epoch  # noqa: E402
 
 
 def main(argv=None):
@@ -33,9 +32,7 @@ def main(argv=None):
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, as smm-jax train --set")
     p.add_argument("--matmul-precision", default=None, choices=["bfloat16", "tensorfloat32", "float32"],
                    help="jax_default_matmul_precision for the whole run (default: jax's own default)")
-    p.add_argument("--plain-vmap", action="store_true",
-                   help="jax.vmap(train.epoch) with batched counters (the learning cond becomes a select), "
-                        "instead of smm_jax.train.vmap_epoch: for an A/B")
+    add_plain_vmap_option(p)
     a = p.parse_args(argv)
     if a.matmul_precision:
         jax.config.update("jax_default_matmul_precision", a.matmul_precision)
@@ -54,7 +51,7 @@ def main(argv=None):
         keys = jax.random.split(jax.random.key(0), s)
         ts = jax.jit(jax.vmap(train.init))(keys)
         t0 = time.perf_counter()
-        epoch = jax.jit((jax.vmap if a.plain_vmap else vmap_epoch)(train.epoch)).lower(ts).compile()
+        epoch = jax.jit(seeds_epoch(train, a.plain_vmap)).lower(ts).compile()
         compile_s = time.perf_counter() - t0
         ts, _ = jax.block_until_ready(epoch(ts))
         best = float("inf")

@@ -31,7 +31,7 @@ from etils import epath
 
 import envs as _envs
 from envs.star import Star
-from envs.star_env import StarPipelineEnv
+from envs.star_env import StarPipelineEnv, check_jacobian
 
 NAME = "ant_star"
 _WALL_HALF_HEIGHT = 1.0
@@ -75,7 +75,7 @@ class AntStar(StarPipelineEnv):
         c(NAME, "episode_length", _is_int(episode_length, 1), "an integer >= 1")
         c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
         c(NAME, "reset_noise", _is_num(reset_noise) and 0 <= reset_noise <= 0.5, "a number in [0, 0.5]")
-        c(NAME, "jacobian", jacobian in ("dense", "sparse"), "'dense' or 'sparse'")
+        check_jacobian(NAME, jacobian)
         for f, v in (("hall_width", hall_width), ("centre_radius", centre_radius), ("goal_radius", goal_radius)):
             c(NAME, f, _is_num(v) and v > 0, "a positive number")
         self.star = Star(num_halls=num_halls, hall_length=float(hall_length), hall_width=float(hall_width),

@@ -38,7 +38,7 @@ from brax.io import mjcf
 
 import envs as _envs
 from envs.star import Star
-from envs.star_env import StarPipelineEnv
+from envs.star_env import StarPipelineEnv, check_jacobian
 
 NAME = "point_star"
 
@@ -96,7 +96,7 @@ class PointStar(StarPipelineEnv):
         c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
         c(NAME, "iterations", _is_int(iterations, 1), "an integer >= 1")
         c(NAME, "ls_iterations", _is_int(ls_iterations, 1), "an integer >= 1")
-        c(NAME, "jacobian", jacobian in ("dense", "sparse"), "'dense' or 'sparse'")
+        check_jacobian(NAME, jacobian)
         c(NAME, "reset_noise", _is_num(reset_noise) and 0 <= reset_noise <= 0.5, "a number in [0, 0.5]")
         self.star = Star(num_halls=num_halls, hall_length=float(hall_length), goal_probs=goal_probs, name=NAME)
         # Largest move per physics substep must stay below wall thickness + radius (no CCD in MJX).

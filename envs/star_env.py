@@ -1,7 +1,7 @@
 """What the point and the Ant in the star maze share: the step, the reward and the metrics.
 
 A subclass sets ``self.star`` (a ``Star``), keeps the agent's xy in ``q[:2]`` and defines ``_obs``
-and ``reset``. The reward is r_goal(xy); metrics (per-env scalars) are goal, x, y and hall, merged
+and ``reset``; both check MuJoCo's ``jacobian`` option with ``check_jacobian``. The reward is r_goal(xy); metrics (per-env scalars) are goal, x, y and hall, merged
 into the metrics already in the state so brax wrappers keep theirs. Episodes never terminate
 (done = 0); they end by time limit.
 """
@@ -10,6 +10,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from brax.envs.base import PipelineEnv, State
+
+import envs as _envs
+
+JACOBIANS = ("dense", "sparse")   # MuJoCo's option: how the mass matrix is factored
+
+
+def check_jacobian(name: str, jacobian) -> None:
+    _envs.check(name, "jacobian", jacobian in JACOBIANS, " or ".join(map(repr, JACOBIANS)))
 
 
 class StarPipelineEnv(PipelineEnv):

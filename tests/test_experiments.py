@@ -123,3 +123,22 @@ def test_set_overrides_the_base_config_and_names_a_bad_key(tmp_path, capsys):
     with pytest.raises(SystemExit):
         args("--set", "sac.init_alpha")
     assert "expected key=value" in capsys.readouterr().err
+
+
+def test_merge_recomputes_split_tables_and_refuses_a_cell_in_two_runs(smoke_runs, tmp_path):
+    from experiments.merge import MergeError, merge
+    out, _ = smoke_runs
+    md = (out / "hall_length.md").read_text()
+    lines = md.splitlines()
+    rows = [i for i, line in enumerate(lines) if line.startswith("| ") and not line.startswith("| method")]
+    halves = []
+    for part in (rows[:2], rows[2:]):     # two "runs", each with some of the rows
+        path = tmp_path / f"part{len(halves)}.md"
+        path.write_text("\n".join(l for i, l in enumerate(lines) if i not in rows or i in part))
+        halves.append(path)
+    merged = merge(halves, tmp_path / "merged.md").read_text()
+    assert [l for l in merged.splitlines() if l.startswith("| ")] == [lines[i] for i in [rows[0] - 2, *rows]]
+    assert merged.count("command: `python -m experiments.hall_length --scale smoke") == 2
+    assert (tmp_path / "merged.png").stat().st_size > 1000
+    with pytest.raises(MergeError, match="'SMM K=4' at hall length 5 is in both"):
+        merge([out / "hall_length.md", out / "ablation.md"], tmp_path / "dup.md")

@@ -51,8 +51,11 @@ def record(name: str, results: dict, summary: str) -> Path:
     """Writes results/NAME-<date>.json (NAME-<date>-<n>.json for the n-th run of a day, so an
     earlier run is never overwritten) and appends one line to RESULTS.md."""
     today = datetime.date.today().isoformat()
-    payload = {"benchmark": name, "date": today, "machine": machine(),
-               "command": " ".join([Path(sys.executable).name] + sys.argv), "results": results}
+    command = " ".join([Path(sys.executable).name] + sys.argv)
+    if os.environ.get("XLA_FLAGS"):      # part of what was measured (e.g. a command-buffer A/B)
+        command = f"XLA_FLAGS='{os.environ['XLA_FLAGS']}' {command}"
+    payload = {"benchmark": name, "date": today, "machine": machine(), "command": command,
+               "results": results}
     out = HERE / "results" / f"{name}-{today}.json"
     n = 2
     while out.exists():

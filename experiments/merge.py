@@ -7,6 +7,10 @@ table per call; each row keeps its per-seed epochs ("epochs per seed" column), s
 recomputed from the seeds themselves (same bootstrap as a single run), not averaged from summaries.
 The merged file lists every source run's machine, code, command and wall time. A (method, setting)
 cell present in two sources is an error: merging must not silently pick one run over another.
+``TABLE::METHOD,METHOD`` takes only those methods' rows of a table, e.g. Fig. 6a's SAC and SMM K=1
+reference rows from a Fig. 2a run (the same program):
+
+    python -m experiments.merge --out ablation.md abl/ablation.md 'hl/hall_length.md::SAC,SMM K=1'
 """
 from __future__ import annotations
 
@@ -28,9 +32,14 @@ class MergeError(ValueError):
     pass
 
 
-def read_table(path: Path) -> dict:
+def read_table(source) -> dict:
     """Title, claim, setup, budget, setting's column name, per-seed rows and run details of one
-    time-to-goal table written by ``time_to_goal_sweep``."""
+    time-to-goal table written by ``time_to_goal_sweep``; ``source`` is a path, or "path::m1,m2"
+    for only methods m1, m2."""
+    path, _, methods = str(source).partition("::")
+    path = Path(path)
+    if not path.is_file():
+        raise MergeError(f"no such table: {path}")
     text = path.read_text()
     lines = text.splitlines()
     header_i = next((i for i, l in enumerate(lines) if l.startswith("| method |")), None)
@@ -43,6 +52,13 @@ def read_table(path: Path) -> dict:
             break
         cells = [c.strip() for c in line.strip("|").split("|")]
         rows.append((cells[0], float(cells[1]), [int(v) for v in cells[header.index(PER_SEED)].split()]))
+    if methods:
+        wanted = [m.strip() for m in methods.split(",")]
+        missing = [m for m in wanted if m not in {r[0] for r in rows}]
+        if missing:
+            raise MergeError(f"{path}: no rows of {', '.join(map(repr, missing))}; its methods are "
+                             f"{', '.join(dict.fromkeys(repr(r[0]) for r in rows))}")
+        rows = [r for r in rows if r[0] in wanted]
     budget = re.search(r"counts as (\d+) epochs", text)
     if budget is None:
         raise MergeError(f"{path}: no budget note ('counts as N epochs')")
@@ -55,9 +71,13 @@ def read_table(path: Path) -> dict:
             "notes": [l for l in lines if l.startswith("- epochs are 1-based")]}
 
 
-def merge(paths, out: Path, title: str | None = None) -> Path:
-    """Writes ``out`` (.md) and its .png from the tables at ``paths``; returns the .md path."""
-    tables = [read_table(Path(p)) for p in paths]
+def merge(paths, out: Path, title: str | None = None, at=None) -> Path:
+    """Writes ``out`` (.md) and its .png from the tables at ``paths`` (only settings ``at`` when
+    given); returns the .md path."""
+    tables = [read_table(p) for p in paths]
+    if at is not None:
+        for t in tables:
+            t["rows"] = [r for r in t["rows"] if r[1] in {float(x) for x in at}]
     first = tables[0]
     for t in tables[1:]:
         for key in ("budget", "xname"):
@@ -78,16 +98,14 @@ def merge(paths, out: Path, title: str | None = None) -> Path:
     parts = [f"# {first['title']}", "",
              f"Merged from {len(tables)} runs (`python -m experiments.merge`); every cell is "
              f"recomputed from its seeds' epochs; seeds per cell: {', '.join(map(str, seeds))}.", ""]
-    if any(t["partial"] for t in tables):
-        parts += ["**PARTIAL: at least one source run was stopped before its last setting; the "
-                  "cells below are the ones that were measured.**", ""]
-    parts += [f"Paper's claim: {first['claim']}", "", first["setup"], "",
+    setup = re.sub(r"hall lengths \[[^\]]*\]", f"hall lengths {xs}", first["setup"])
+    parts += [f"Paper's claim: {first['claim']}", "", setup, "",
               common.markdown_table(header, rows), ""]
     parts += [*first["notes"], "- 95% intervals: percentile bootstrap over seeds, 10k resamples"]
     for i, t in enumerate(tables, 1):
         cells = ", ".join(f"{label} @ {x:g}" for label, x, _ in t["rows"])
-        details = "; ".join(f"{k}: {v}" for k, v in t["run"].items())
-        parts += [f"- run {i} ({cells}){' [partial]' if t['partial'] else ''}: {details}"]
+        details = "; ".join(f"{k}: {v.split(' (95% intervals')[0]}" for k, v in t["run"].items())
+        parts += [f"- run {i} ({cells}){' [stopped early: its table was PARTIAL]' if t['partial'] else ''}: {details}"]
     png = out.with_suffix(".png")
     parts += [f"- plot: {png.name}", ""]
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -100,15 +118,15 @@ def merge(paths, out: Path, title: str | None = None) -> Path:
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m experiments.merge", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("tables", nargs="+", type=Path, help="NAME.md files written by hall_length, ablation or ant")
+    p.add_argument("tables", nargs="+", help="NAME.md files written by hall_length, ablation or ant "
+                                             "(NAME.md::METHOD,METHOD: only those methods' rows)")
     p.add_argument("--out", type=Path, required=True, help="merged NAME.md (its plot: NAME.png)")
+    p.add_argument("--at", type=float, nargs="+", default=None, metavar="X",
+                   help="keep only these settings (hall lengths) of every table")
     p.add_argument("--title", default=None, help="plot title (default: the figure's name and seeds)")
     args = p.parse_args(argv)
-    missing = [str(t) for t in args.tables if not t.is_file()]
-    if missing:
-        p.error(f"no such table: {', '.join(missing)}")
     try:
-        print(merge(args.tables, args.out, args.title))
+        print(merge(args.tables, args.out, args.title, args.at))
     except MergeError as e:
         p.error(str(e))
 

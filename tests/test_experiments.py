@@ -142,3 +142,9 @@ def test_merge_recomputes_split_tables_and_refuses_a_cell_in_two_runs(smoke_runs
     assert (tmp_path / "merged.png").stat().st_size > 1000
     with pytest.raises(MergeError, match="'SMM K=4' at hall length 5 is in both"):
         merge([out / "hall_length.md", out / "ablation.md"], tmp_path / "dup.md")
+    taken = merge([f"{out / 'hall_length.md'}::SAC,SMM K=1", f"{out / 'ablation.md'}::neither"],
+                  tmp_path / "taken.md").read_text()
+    assert [l.split(" | ")[0] for l in taken.splitlines() if l.startswith("| ") and "method" not in l] == \
+        ["| SAC", "| SMM K=1", "| neither"]
+    with pytest.raises(MergeError, match="no rows of 'SMM K=9'; its methods are 'SAC'"):
+        merge([f"{out / 'hall_length.md'}::SMM K=9"], tmp_path / "bad.md")

@@ -21,6 +21,8 @@ run 300 env_throughput --n 1 64 1024 4096 16384 --steps 100
 # physics option A/B: MuJoCo's sparse jacobian (point_star's default since 2026-12-13; ant_star's is dense)
 run 300 env_throughput --n 16 1024 16384 --envs point_star:jacobian=dense point_star ant_star ant_star:jacobian=sparse
 run 400 overhead --n 1 64 1024 4096 16384 --envs point_star ant_star
+# issue 9's 50% target: N = 4096 with a low update ratio (1 update per 4096 env steps)
+run 300 overhead --n 4096 16384 --updates-per-step 1 --envs point_star ant_star
 run 400 seed_scaling --seeds 1 8 64
 run 400 seed_scaling --seeds 1 8 64 256 --set train.num_envs=16 train.updates_per_step=1 train.steps_per_epoch=1024
 # the 1M-step target: 8 seeds, 1 update per env step (N=8 envs, 8 updates per vector step), K=4 histogram

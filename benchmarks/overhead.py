@@ -1,12 +1,16 @@
 """What the trainer costs around the env: the full trainer with updates switched off
 (train.updates_per_step=0: policy inference, EpisodeWrapper + auto-reset, replay add, histogram
 count, metrics) vs the raw env (jit(scan(vmap(step))), random actions), at N parallel envs.
+``--updates-per-step U`` keeps U gradient updates per vector step (issue 9's GPU target: at N = 4096
+and a low update ratio, e.g. U = 1, one update per 4096 env steps, the trainer keeps >= 50% of the
+raw env steps/s).
 
 Both run the same number of vector steps per call; each number is the best of --repeats runs
 after compiling (the trainer's first epoch, which also holds its short random warm-up, is not timed).
 
     python -m benchmarks.overhead                            # CPU: N = 1, 64, 1024
     python -m benchmarks.overhead --n 1 64 1024 4096 16384   # GPU
+    python -m benchmarks.overhead --n 4096 --updates-per-step 1   # GPU, the 50% target
 """
 from __future__ import annotations
 
@@ -25,9 +29,9 @@ from benchmarks.env_throughput import measure  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
 
 
-def trainer_rate(env_name, env, n, steps, repeats, method):
+def trainer_rate(env_name, env, n, steps, repeats, method, updates_per_step=0):
     cfg = override(default_config(env_name, method), {
-        "train.num_envs": n, "train.updates_per_step": 0, "train.steps_per_epoch": n * steps,
+        "train.num_envs": n, "train.updates_per_step": updates_per_step, "train.steps_per_epoch": n * steps,
         "train.learning_starts": 0, "train.total_env_steps": (repeats + 2) * n * steps})
     train = make_train(cfg, env)
     ts = jax.jit(train.init)(jax.random.key(0))
@@ -52,7 +56,12 @@ def main(argv=None):
     p.add_argument("--min-env-steps", type=int, default=8192,
                    help="at small N, take enough vector steps for this many env steps")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--updates-per-step", type=int, default=0, metavar="U",
+                   help="gradient updates per vector step of all N envs (default 0: acting only)")
     a = p.parse_args(argv)
+    if a.updates_per_step < 0:
+        p.error(f"--updates-per-step: an integer >= 0 (got {a.updates_per_step})")
+    label = f"updates_per_step={a.updates_per_step}"
     results, parts = {}, []
     for name in a.envs:
         env = envs.make(name)
@@ -60,16 +69,16 @@ def main(argv=None):
         for n in a.n:
             steps = max(a.steps, -(-a.min_env_steps // n))
             raw = measure(env, n, steps, a.repeats)
-            tr = trainer_rate(name, env, n, steps, a.repeats, a.method)
-            r = {"n": n, "vector_steps": steps, "raw_env": raw, "trainer_no_updates": tr,
+            tr = trainer_rate(name, env, n, steps, a.repeats, a.method, a.updates_per_step)
+            r = {"n": n, "vector_steps": steps, "updates_per_step": a.updates_per_step, "raw_env": raw, "trainer": tr,
                  "trainer_vs_raw": tr["steps_per_s"] / raw["steps_per_s"]}
             results[name].append(r)
             print(f"{name} N={n:6d} raw {raw['steps_per_s']:10.0f}  trainer {tr['steps_per_s']:10.0f} steps/s "
                   f"= {r['trainer_vs_raw']:.2f}x raw (compile {tr['compile_s']:.1f} s)", flush=True)
         parts.append(f"{name} ({a.method}): " + ", ".join(
-            f"N={r['n']} raw {r['raw_env']['steps_per_s']:.0f} / trainer {r['trainer_no_updates']['steps_per_s']:.0f}"
+            f"N={r['n']} raw {r['raw_env']['steps_per_s']:.0f} / trainer {r['trainer']['steps_per_s']:.0f}"
             f" = {r['trainer_vs_raw']:.2f}x" for r in results[name]))
-    summary = "env steps/s, trainer with updates_per_step=0 vs raw env: " + "; ".join(parts)
+    summary = f"env steps/s, trainer with {label} vs raw env: " + "; ".join(parts)
     print(summary)
     record("overhead", results, summary)
     return results

@@ -1,5 +1,8 @@
 #!/usr/bin/env bash
-# All six paper-figure experiments at paper scale, for ONE device call (10 min limit) on one GPU.
+# All six paper-figure experiments at paper scale on one GPU, started at once under one time limit.
+# Measured on one H100, they do not all finish in ONE 10-minute device call: Fig. 2a alone took two
+# calls (`--at 5 10`, 389 s; `--at 15 20`, 413 s). Cut a figure with --at / --groups and join the
+# tables with `python -m experiments.merge` (Fig. 2a, 6a, 6b); see docs/results.md for the calls used.
 #
 #   bash experiments/run_all_gpu.sh [OUT_DIR]      (default: $OUT if set, else experiments/results)
 #   NAMES="two_state ant" bash experiments/run_all_gpu.sh    (a subset)

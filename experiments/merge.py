@@ -51,7 +51,11 @@ def read_table(source) -> dict:
         if not line.startswith("|"):
             break
         cells = [c.strip() for c in line.strip("|").split("|")]
-        rows.append((cells[0], float(cells[1]), [int(v) for v in cells[header.index(PER_SEED)].split()]))
+        per_seed = cells[header.index(PER_SEED)].split()
+        if not all(v.isdigit() for v in per_seed):
+            raise MergeError(f"{path}: row {cells[0]!r} at {header[1]} {cells[1]} has no per-seed epochs "
+                             f"({' '.join(per_seed)!r}); only tables with them can be merged")
+        rows.append((cells[0], float(cells[1]), [int(v) for v in per_seed]))
     if methods:
         wanted = [m.strip() for m in methods.split(",")]
         missing = [m for m in wanted if m not in {r[0] for r in rows}]
@@ -68,6 +72,7 @@ def read_table(source) -> dict:
             "setup": next((l for l in lines if l.startswith("Setup (")), ""),
             "partial": "**PARTIAL" in text, "budget": int(budget[1]), "xname": header[1],
             "rows": rows, "run": {k: bullets[k] for k in RUN_LINES if k in bullets},
+            "merged_from": [l[2:] for l in lines if re.match(r"- run \d+ \(", l)],   # a merged table's runs
             "notes": [l for l in lines if l.startswith("- epochs are 1-based")]}
 
 
@@ -105,6 +110,8 @@ def merge(paths, out: Path, title: str | None = None, at=None) -> Path:
     for i, t in enumerate(tables, 1):
         cells = ", ".join(f"{label} @ {x:g}" for label, x, _ in t["rows"])
         details = "; ".join(f"{k}: {v.split(' (95% intervals')[0]}" for k, v in t["run"].items())
+        if t["merged_from"]:
+            details = f"a merged table ({t['path']}), whose runs were: " + " | ".join(t["merged_from"])
         parts += [f"- run {i} ({cells}){' [stopped early: its table was PARTIAL]' if t['partial'] else ''}: {details}"]
     png = out.with_suffix(".png")
     parts += [f"- plot: {png.name}", ""]

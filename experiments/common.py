@@ -236,6 +236,19 @@ def censored_summary(first: np.ndarray, budget: int) -> dict:
             "first": first.astype(int).tolist()}
 
 
+def paired_censored(first_a, first_b, budget: int) -> dict:
+    """A vs B on the same seed keys (common random numbers): per seed, min(T_a, budget) - min(T_b,
+    budget) (negative: A reached the goal sooner), its mean with a 95% bootstrap interval over
+    seeds, and how many seeds A was sooner, later, or tied (both never reaching is a tie)."""
+    t = [np.where(np.asarray(f) > 0, np.asarray(f), budget).astype(float) for f in (first_a, first_b)]
+    if t[0].shape != t[1].shape:
+        raise ValueError(f"paired runs need the same seeds (got {t[0].size} and {t[1].size})")
+    d = t[0] - t[1]
+    mean, lo, hi = bootstrap_ci(d)
+    return {"mean": mean, "lo": lo, "hi": hi, "sooner": int((d < 0).sum()), "later": int((d > 0).sum()),
+            "ties": int((d == 0).sum()), "n": int(d.size)}
+
+
 def fmt_censored(s: dict) -> tuple[str, str, str]:
     """Table cells (reached, median, mean [CI]) of a ``censored_summary``."""
     reached = f"{s['reached']}/{s['n']}"

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import shlex
 import sys
 from pathlib import Path
 
@@ -76,9 +77,34 @@ def read_table(source) -> dict:
             "notes": [l for l in lines if l.startswith("- epochs are 1-based")]}
 
 
-def merge(paths, out: Path, title: str | None = None, at=None) -> Path:
+def paired_table(results: dict, xs, xname: str, budget: int, pairs) -> list[str]:
+    """Markdown lines: for each (A, B) in ``pairs`` and each setting both ran, A's epochs minus B's
+    over the same seeds (``common.paired_censored``)."""
+    for a, b in pairs:
+        for m in (a, b):
+            if m not in results:
+                raise MergeError(f"--paired: no method {m!r}; the tables have {', '.join(map(repr, results))}")
+    rows = []
+    for a, b in pairs:
+        for x in xs:
+            if x in results[a] and x in results[b]:
+                if results[a][x]["reached"] == results[b][x]["reached"] == 0:
+                    continue      # both never reached the goal in any seed: nothing to compare
+                if results[a][x]["n"] != results[b][x]["n"]:
+                    raise MergeError(f"--paired {a!r} {b!r}: at {xname} {x:g} they ran {results[a][x]['n']} "
+                                     f"and {results[b][x]['n']} seeds; a paired comparison needs the same seeds")
+                p = common.paired_censored(results[a][x]["first"], results[b][x]["first"], budget)
+                rows.append([f"{a} − {b}", f"{x:g}", f"{p['mean']:+.1f} [{p['lo']:+.1f}, {p['hi']:+.1f}]",
+                             f"{p['sooner']} / {p['later']} / {p['ties']} of {p['n']}"])
+    header = ["A − B", xname, "mean epochs A − B [95% CI] (never = budget)", "seeds A sooner / later / tied"]
+    return ["Paired over seeds (every method ran the same seed keys; negative: A reached the goal sooner; "
+            "settings where neither reached the goal in any seed are left out):",
+            "", common.markdown_table(header, rows), ""]
+
+
+def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command: str | None = None) -> Path:
     """Writes ``out`` (.md) and its .png from the tables at ``paths`` (only settings ``at`` when
-    given); returns the .md path."""
+    given; ``pairs`` of methods get a paired-difference table); returns the .md path."""
     tables = [read_table(p) for p in paths]
     if at is not None:
         for t in tables:
@@ -106,6 +132,8 @@ def merge(paths, out: Path, title: str | None = None, at=None) -> Path:
     setup = re.sub(r"hall lengths \[[^\]]*\]", f"hall lengths {xs}", first["setup"])
     parts += [f"Paper's claim: {first['claim']}", "", setup, "",
               common.markdown_table(header, rows), ""]
+    if pairs:
+        parts += paired_table(results, xs, first["xname"], first["budget"], pairs)
     parts += [*first["notes"], "- 95% intervals: percentile bootstrap over seeds, 10k resamples"]
     for i, t in enumerate(tables, 1):
         cells = ", ".join(f"{label} @ {x:g}" for label, x, _ in t["rows"])
@@ -114,6 +142,8 @@ def merge(paths, out: Path, title: str | None = None, at=None) -> Path:
             details = f"a merged table ({t['path']}), whose runs were: " + " | ".join(t["merged_from"])
         parts += [f"- run {i} ({cells}){' [stopped early: its table was PARTIAL]' if t['partial'] else ''}: {details}"]
     png = out.with_suffix(".png")
+    if command:
+        parts += [f"- merged with: `{command}`"]
     parts += [f"- plot: {png.name}", ""]
     out.parent.mkdir(parents=True, exist_ok=True)
     common._atomic_write(out, "\n".join(parts))
@@ -131,9 +161,13 @@ def main(argv=None):
     p.add_argument("--at", type=float, nargs="+", default=None, metavar="X",
                    help="keep only these settings (hall lengths) of every table")
     p.add_argument("--title", default=None, help="plot title (default: the figure's name and seeds)")
+    p.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"),
+                   help="add A's epochs minus B's over the same seeds, per setting (repeatable); the "
+                        "experiments give seed i the same key in every run (jax.random.split is partitionable)")
     args = p.parse_args(argv)
     try:
-        print(merge(args.tables, args.out, args.title, args.at))
+        command = shlex.join(["python", "-m", "experiments.merge", *(sys.argv[1:] if argv is None else argv)])
+        print(merge(args.tables, args.out, args.title, args.at, args.paired, command))
     except MergeError as e:
         p.error(str(e))
 

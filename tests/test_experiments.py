@@ -148,3 +148,14 @@ def test_merge_recomputes_split_tables_and_refuses_a_cell_in_two_runs(smoke_runs
         ["| SAC", "| SMM K=1", "| neither"]
     with pytest.raises(MergeError, match="no rows of 'SMM K=9'; its methods are 'SAC'"):
         merge([f"{out / 'hall_length.md'}::SMM K=9"], tmp_path / "bad.md")
+
+
+def test_paired_censored_counts_never_as_the_budget_and_pairs_seed_by_seed():
+    from experiments.common import paired_censored
+    p = paired_censored([3, 0, 5], [4, 2, 0], budget=10)     # differences -1, 10-2, 5-10
+    assert (p["sooner"], p["later"], p["ties"], p["n"]) == (2, 1, 0, 3)
+    assert p["mean"] == pytest.approx((-1 + 8 - 5) / 3)
+    assert p["lo"] <= p["mean"] <= p["hi"]
+    assert paired_censored([0, 0], [0, 0], budget=10)["ties"] == 2
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_censored([1, 2], [1, 2, 3], budget=10)

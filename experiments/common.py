@@ -219,6 +219,12 @@ def epochs_to_goal(goal_hits: np.ndarray, goals: Sequence[int] | None = None) ->
     return first_epoch(g.sum(-1) > 0)
 
 
+def censored_times(first, budget: int) -> np.ndarray:
+    """min(T, budget) per seed as floats: a seed that never reached (0) counts as the budget."""
+    first = np.asarray(first)
+    return np.where(first > 0, first, budget).astype(float)
+
+
 def censored_summary(first: np.ndarray, budget: int) -> dict:
     """Time-to-event over seeds with "never" (0) censored at ``budget`` epochs.
 
@@ -228,7 +234,7 @@ def censored_summary(first: np.ndarray, budget: int) -> dict:
     """
     first = np.asarray(first)
     reached = first > 0
-    t = np.where(reached, first, budget).astype(float)
+    t = censored_times(first, budget)
     mean, lo, hi = bootstrap_ci(t)
     median = float(np.median(t)) if reached.mean() > 0.5 else None
     return {"reached": int(reached.sum()), "n": int(first.size), "median": median, "mean": mean,
@@ -240,7 +246,7 @@ def paired_censored(first_a, first_b, budget: int) -> dict:
     """A vs B on the same seed keys (common random numbers): per seed, min(T_a, budget) - min(T_b,
     budget) (negative: A reached the goal sooner), its mean with a 95% bootstrap interval over
     seeds, and how many seeds A was sooner, later, or tied (both never reaching is a tie)."""
-    t = [np.where(np.asarray(f) > 0, np.asarray(f), budget).astype(float) for f in (first_a, first_b)]
+    t = [censored_times(f, budget) for f in (first_a, first_b)]
     if t[0].shape != t[1].shape:
         raise ValueError(f"paired runs need the same seeds (got {t[0].size} and {t[1].size})")
     d = t[0] - t[1]

@@ -20,8 +20,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from benchmarks.common import record  # noqa: E402
-from smm_jax import default_config, make_train, override  # noqa: E402
-from smm_jax.train import vmap_epoch  # noqa: E402
+from smm_jax import default_config, make_train, override, vmap_epoch  # noqa: E402
 
 
 def nbytes(tree) -> int:

@@ -61,7 +61,6 @@ def main(argv=None):
     a = p.parse_args(argv)
     if a.updates_per_step < 0:
         p.error(f"--updates-per-step: an integer >= 0 (got {a.updates_per_step})")
-    label = f"updates_per_step={a.updates_per_step}"
     results, parts = {}, []
     for name in a.envs:
         env = envs.make(name)
@@ -78,7 +77,7 @@ def main(argv=None):
         parts.append(f"{name} ({a.method}): " + ", ".join(
             f"N={r['n']} raw {r['raw_env']['steps_per_s']:.0f} / trainer {r['trainer']['steps_per_s']:.0f}"
             f" = {r['trainer_vs_raw']:.2f}x" for r in results[name]))
-    summary = f"env steps/s, trainer with {label} vs raw env: " + "; ".join(parts)
+    summary = f"env steps/s, trainer with updates_per_step={a.updates_per_step} vs raw env: " + "; ".join(parts)
     print(summary)
     record("overhead", results, summary)
     return results

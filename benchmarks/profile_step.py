@@ -23,8 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import jax  # noqa: E402
 
 from benchmarks.common import record  # noqa: E402
-from smm_jax import default_config, make_train, override  # noqa: E402
-from smm_jax.train import vmap_epoch  # noqa: E402
+from smm_jax import default_config, make_train, override, vmap_epoch  # noqa: E402
 from smm_jax.cli import parse_sets  # noqa: E402
 
 

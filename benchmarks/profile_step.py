@@ -3,7 +3,9 @@ config (point_star SMM K=4, histogram q, discriminator d), at S vmapped seeds, s
 kernel (GPU) or per XLA op (CPU).
 
 For each S it reports the device time per train step, the number of kernels launched per train
-step, and the top kernels by time with their share. The raw trace (``*.xplane.pb``) is kept under
+step, the top kernels by time with their share, and the time and kernels per piece of the trainer:
+each kernel's HLO instruction is looked up in the compiled program, whose metadata names the
+``smm.*`` scopes (``jax.named_scope``) it was traced in, e.g. ``update/sac/critic (grad)``. The raw trace (``*.xplane.pb``) is kept under
 ``--trace-dir`` so it can be read again with ``jax.profiler.ProfileData.from_file``.
 
     python -m benchmarks.profile_step --seeds 1 64 --set train.num_envs=16 train.updates_per_step=1 \
@@ -28,7 +30,7 @@ from smm_jax.cli import parse_sets  # noqa: E402
 
 
 def kernel_events(xplane: Path):
-    """(name, duration_ns) of every device kernel (the GPU planes' stream lines) or, with no GPU plane,
+    """(name, hlo_op, duration_ns) of every device kernel (the GPU planes' stream lines) or, with no GPU plane,
     of every XLA:CPU thunk on the host plane's lines."""
     prof = jax.profiler.ProfileData.from_file(str(xplane))
     gpu = [p for p in prof.planes if p.name.startswith("/device:GPU")]
@@ -37,7 +39,7 @@ def kernel_events(xplane: Path):
         for plane in gpu:
             for line in plane.lines:
                 if line.name.startswith("Stream") or "Compute" in line.name:
-                    out += [(ev.name, ev.duration_ns) for ev in line.events]
+                    out += [(ev.name, _hlo_op(ev), ev.duration_ns) for ev in line.events]
         return "gpu", out
     for plane in prof.planes:
         if plane.name.startswith("/host:CPU"):
@@ -47,8 +49,50 @@ def kernel_events(xplane: Path):
                     # (containers -- while, conditional, call -- are left out: their bodies are counted)
                     if (re.match(r"^[a-z_\-]+(\.\d+)*$", ev.name) and not ev.name.startswith("py")
                             and not re.match(r"^(while|conditional|call)\b", ev.name)):
-                        out.append((ev.name, ev.duration_ns))
+                        out.append((ev.name, _hlo_op(ev), ev.duration_ns))
     return "cpu", out
+
+
+def _hlo_op(ev) -> str:
+    """The HLO instruction a kernel event ran (its ``hlo_op`` stat), else the event's name."""
+    return next((str(v) for k, v in ev.stats if k == "hlo_op"), ev.name)
+
+
+def op_names(hlo_text: str) -> dict:
+    """HLO instruction name -> its metadata op_name, for every instruction of a compiled program;
+    an instruction with none (XLA:CPU's library fusions) takes the one its called computation's
+    root (else first named instruction) has."""
+    inst = re.compile(r'^\s+(ROOT\s+)?%?([\w.\-]+)\s*=')
+    named, calls, comp_op = {}, {}, {}
+    comp = None
+    for line in hlo_text.splitlines():
+        if line[:1] not in ("", " ") and line.rstrip().endswith("{"):        # a computation's header
+            comp = line.split()[1 if line.startswith("ENTRY") else 0].lstrip("%")
+            continue
+        m = inst.match(line)
+        if not m:
+            continue
+        op = re.search(r'op_name="([^"]*)"', line)
+        if op:
+            named[m.group(2)] = op.group(1)
+            if m.group(1) or comp not in comp_op:
+                comp_op[comp] = op.group(1)
+        else:
+            c = re.search(r"calls=%?([\w.\-]+)", line)
+            if c:
+                calls[m.group(2)] = c.group(1)
+    named.update({k: comp_op[c] for k, c in calls.items() if c in comp_op})
+    return named
+
+
+def scope(op_name: str) -> str:
+    """The chain of ``smm.*`` named scopes in an op_name, e.g. ``update/sac/critic (grad)``; a
+    backward pass (``transpose(jvp(...))``) is marked; no smm scope -> ``other``."""
+    first = op_name.split(";")[0]
+    parts = list(dict.fromkeys(re.findall(r"smm\.(\w+)", first)))   # once each, in order
+    if not parts:
+        return "other"
+    return "/".join(parts) + (" (grad)" if "transpose(" in first else "")
 
 
 def family(name: str) -> str:
@@ -85,7 +129,8 @@ def main(argv=None):
            "runs": []}
     for s in a.seeds:
         ts = jax.jit(jax.vmap(train.init))(jax.random.split(jax.random.key(0), s))
-        epoch = jax.jit(vmap_epoch(train.epoch))
+        epoch = jax.jit(vmap_epoch(train.epoch)).lower(ts).compile()   # run what op_names reads
+        names = op_names(epoch.as_text())
         ts, _ = jax.block_until_ready(epoch(ts))       # compile + the warm-up epoch
         ts, _ = jax.block_until_ready(epoch(ts))       # one learning epoch untraced
         d = root / f"S{s}"
@@ -93,18 +138,23 @@ def main(argv=None):
             ts, _ = jax.block_until_ready(epoch(ts))
         xplane = sorted(d.rglob("*.xplane.pb"))[-1]
         kind, evs = kernel_events(xplane)
-        total = sum(t for _, t in evs)
-        by_name = collections.Counter()
-        count = collections.Counter()
-        for name, t in evs:
+        total = sum(t for *_, t in evs)
+        by_name, count = collections.Counter(), collections.Counter()
+        by_scope, scope_count = collections.Counter(), collections.Counter()
+        for name, op, t in evs:
             by_name[name] += t
             count[name] += 1
+            sc = scope(names.get(op, ""))
+            by_scope[sc] += t
+            scope_count[sc] += 1
         fams = collections.Counter()
         for name, t in by_name.items():
             fams[family(name)] += t
         r = {"seeds": s, "device": kind, "trace": str(xplane),
              "device_us_per_train_step": total / 1e3 / steps, "kernels_per_train_step": len(evs) / steps,
              "families": {k: v / total for k, v in fams.most_common()},
+             "scopes": [{"scope": k, "share": v / total, "us_per_train_step": v / 1e3 / steps,
+                         "kernels_per_train_step": scope_count[k] / steps} for k, v in by_scope.most_common()],
              "top": [{"name": n[:160], "share": t / total, "us_per_train_step": t / 1e3 / steps,
                       "calls_per_train_step": count[n] / steps} for n, t in by_name.most_common(a.top)]}
         res["runs"].append(r)
@@ -112,6 +162,11 @@ def main(argv=None):
               f"kernels per train step ({kind})")
         for k, v in r["families"].items():
             print(f"    {v:6.1%}  {k}")
+        print("    by smm scope (share, us and kernels per train step):")
+        for row in r["scopes"]:
+            print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['kernels_per_train_step']:7.1f}  "
+                  f"{row['scope']}")
+        print("    top kernels (share, us and calls per train step):")
         for row in r["top"]:
             print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['calls_per_train_step']:6.1f}x  "
                   f"{row['name'][:100]}")

@@ -30,6 +30,7 @@ def init(example: Any, capacity: int) -> Buffer:
     return Buffer(data=data, ptr=jnp.zeros((), jnp.int32), size=jnp.zeros((), jnp.int32))
 
 
+@jax.named_scope("smm.replay_add")
 def add(buf: Buffer, batch: Any) -> Buffer:
     """Writes a batch (leading axis n <= capacity) at the ring position, overwriting the oldest."""
     n = jax.tree.leaves(batch)[0].shape[0]
@@ -39,6 +40,7 @@ def add(buf: Buffer, batch: Any) -> Buffer:
                   size=jnp.minimum(buf.size + n, buf.capacity))
 
 
+@jax.named_scope("smm.replay_sample")
 def sample(buf: Buffer, key: jax.Array, batch_size: int) -> Any:
     """``batch_size`` transitions drawn uniformly (with replacement) from the filled rows."""
     idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buf.size, 1))

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 
 
+@jax.named_scope("smm.reward")
 def smm_reward(r_env, log_q, log_d, log_pz, c):
     """Total pseudo-reward and its four terms (a dict, for logging); ``c`` is an SMMConfig."""
     lc = -log_d if c.released_code_sign else log_d

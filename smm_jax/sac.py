@@ -70,10 +70,12 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
     def alpha_of(st):
         return jnp.exp(st.log_alpha) if c.action_entropy else jnp.zeros(())
 
+    @jax.named_scope("smm.act")
     def act(params, s, z, key):
         mean, log_std = policy.apply(params, s, z)
         return sample_action(mean, log_std, key)
 
+    @jax.named_scope("smm.critic")
     def critic_loss(qp, st, b: Batch, key):
         a2, logp2 = act(st.policy, b.s2, b.z, key)
         q2 = jnp.min(q.apply(st.q_target, b.s2, b.z, a2), axis=0) - alpha_of(st) * logp2
@@ -81,30 +83,35 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         qs = q.apply(qp, b.s, b.z, b.a)
         return 0.5 * jnp.mean(jnp.sum((qs - target) ** 2, axis=0)), jnp.mean(qs)
 
+    @jax.named_scope("smm.actor")
     def actor_loss(pp, st, b: Batch, key):
         a, logp = act(pp, b.s, b.z, key)
         qmin = jnp.min(q.apply(st.q, b.s, b.z, a), axis=0)
         return jnp.mean(alpha_of(st) * logp - qmin), logp
 
+    @jax.named_scope("smm.sac")
     def update(st: SACState, b: Batch, key):
         kc, ka = jax.random.split(key)
         # Both gradients from the same parameters (as rlkit's SAC, the released code's base):
         # independent, so XLA may run them at once.
         (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.q, st, b, kc)
         (lp, logp), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
-        upd, q_opt_state = q_opt.update(gq, st.q_opt, st.q)
-        st = st.replace(q=optax.apply_updates(st.q, upd), q_opt=q_opt_state)
-        upd, p_opt_state = policy_opt.update(gp, st.policy_opt, st.policy)
-        st = st.replace(policy=optax.apply_updates(st.policy, upd), policy_opt=p_opt_state)
+        with jax.named_scope("smm.adam"):
+            upd, q_opt_state = q_opt.update(gq, st.q_opt, st.q)
+            st = st.replace(q=optax.apply_updates(st.q, upd), q_opt=q_opt_state)
+            upd, p_opt_state = policy_opt.update(gp, st.policy_opt, st.policy)
+            st = st.replace(policy=optax.apply_updates(st.policy, upd), policy_opt=p_opt_state)
         entropy = -jnp.mean(logp)
         la = jnp.zeros(())
         if c.action_entropy and c.learn_alpha:
+            @jax.named_scope("smm.alpha")
             def alpha_loss(log_alpha):
                 return log_alpha * jax.lax.stop_gradient(entropy - target_entropy)
             la, ga = jax.value_and_grad(alpha_loss)(st.log_alpha)
             upd, a_opt_state = alpha_opt.update(ga, st.alpha_opt, st.log_alpha)
             st = st.replace(log_alpha=optax.apply_updates(st.log_alpha, upd), alpha_opt=a_opt_state)
-        st = st.replace(q_target=optax.incremental_update(st.q, st.q_target, c.tau))
+        with jax.named_scope("smm.target"):
+            st = st.replace(q_target=optax.incremental_update(st.q, st.q_target, c.tau))
         return st, {"critic_loss": lq, "actor_loss": lp, "alpha_loss": la, "alpha": alpha_of(st),
                     "q_mean": qmean, "action_entropy": entropy}
 

@@ -158,11 +158,13 @@ def make_train(cfg: config_lib.Config, env=None):
             a, _ = sac.act(ts.sac.policy, obs, z1, k_pi)
         return jnp.where(learning, a, jax.random.uniform(k_rand, (N, act_size), minval=-1.0, maxval=1.0))
 
+    @jax.named_scope("smm.env_step")
     def env_step(ts: TrainState, learning):
         """Acts in all envs, stores the transitions, auto-resets finished episodes."""
         rng, k_act, k_z, k_actor = jax.random.split(ts.rng, 4)
         a = act(ts, k_act, learning)
-        nstate = v_step(ts.env_state, a)
+        with jax.named_scope("smm.env"):
+            nstate = v_step(ts.env_state, a)
         s2, done, trunc = nstate.obs, nstate.done, nstate.info["truncation"]
         r_env = nstate.reward
         transition = {"s": ts.env_state.obs, "z": ts.z, "a": a, "r_env": r_env, "s2": s2,
@@ -200,6 +202,7 @@ def make_train(cfg: config_lib.Config, env=None):
     def log_d_of(logits, z):
         return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
 
+    @jax.named_scope("smm.update")
     def update(ts: TrainState, key):
         """One gradient update of q (VAE), d and SAC on a replay batch."""
         k_batch, k_vae, k_sac = jax.random.split(key, 3)
@@ -233,6 +236,7 @@ def make_train(cfg: config_lib.Config, env=None):
         if K > 1:
             x = b["s2"][..., disc_axes]
 
+            @jax.named_scope("smm.d")
             def disc_loss(p):
                 logits = disc_net.apply(p, x)
                 return -jnp.mean(log_d_of(logits, b["z"])), logits
@@ -240,8 +244,9 @@ def make_train(cfg: config_lib.Config, env=None):
             # reuses the loss's forward pass, and the d step and the SAC step then don't depend on
             # each other, so XLA can run them at the same time.
             (ld, logits), g = jax.value_and_grad(disc_loss, has_aux=True)(ts.disc)
-            upd, disc_opt_state = disc_opt.update(g, ts.disc_opt, ts.disc)
-            disc = optax.apply_updates(ts.disc, upd)
+            with jax.named_scope("smm.adam"):
+                upd, disc_opt_state = disc_opt.update(g, ts.disc_opt, ts.disc)
+                disc = optax.apply_updates(ts.disc, upd)
             log_d = log_d_of(logits, b["z"])       # aux output: already outside the gradient
             m["disc_loss"] = ld   # cross-entropy: an estimate of H[z|s]
             m["disc_accuracy"] = jnp.mean(jnp.argmax(logits, -1) == b["z"])

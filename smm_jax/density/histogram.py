@@ -55,6 +55,7 @@ def init(num_skills: int, grid: Grid) -> Histogram:
     return Histogram(jnp.zeros((num_skills, grid.num_bins), jnp.float32), grid)
 
 
+@jax.named_scope("smm.q_observe")
 def observe(h: Histogram, s: jax.Array, z: jax.Array, weight=1.0) -> Histogram:
     """Counts states ``s`` (n, obs) visited under skills ``z`` (n,)."""
     idx = bin_index(h.grid, s)
@@ -62,6 +63,7 @@ def observe(h: Histogram, s: jax.Array, z: jax.Array, weight=1.0) -> Histogram:
     return h.replace(counts=h.counts.at[z, idx].add(w))
 
 
+@jax.named_scope("smm.q_log_prob")
 def log_prob(h: Histogram, s: jax.Array, z: jax.Array, floor=1.0) -> jax.Array:
     """log q(s|z) from the counts of skill z; an unseen bin counts as ``floor`` visits."""
     idx = bin_index(h.grid, s)
@@ -70,6 +72,7 @@ def log_prob(h: Histogram, s: jax.Array, z: jax.Array, floor=1.0) -> jax.Array:
     return jnp.log(jnp.maximum(count, floor)) - jnp.log(jnp.maximum(total, floor))
 
 
+@jax.named_scope("smm.q_count")
 def marginal_count(h: Histogram, s: jax.Array) -> jax.Array:
     """N(s): visits of the bin of s summed over all skills (the count baseline's N)."""
     return jnp.sum(h.counts, axis=0)[bin_index(h.grid, s)]

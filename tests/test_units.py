@@ -140,3 +140,22 @@ def test_target_distribution_and_distances_on_the_star_grid():
     fr = np.asarray(hall_fractions(jnp.asarray(p), env, grid))
     assert fr.shape == (4,) and fr.sum() == pytest.approx(1.0, rel=1e-5)
     np.testing.assert_allclose(fr[1:], fr[1], rtol=0.05)    # the three halls are alike
+
+
+def test_profile_step_names_each_kernel_after_its_smm_scope():
+    """benchmarks.profile_step's attribution: every instruction of a compiled SAC update maps to
+    the smm.* scopes it was traced in, the backward pass marked."""
+    from benchmarks.profile_step import op_names, scope
+    from smm_jax.sac import Batch, make_sac
+
+    cfg = default_config("point_star")
+    sac = make_sac(cfg.sac, 4, 2, 3)
+    st = sac.init(jax.random.key(0))
+    b = Batch(jnp.zeros((8, 4)), jnp.zeros((8, 3)), jnp.zeros((8, 2)), jnp.zeros(8), jnp.zeros((8, 4)),
+              jnp.zeros(8))
+    names = op_names(jax.jit(sac.update).lower(st, b, jax.random.key(1)).compile().as_text())
+    scopes = {scope(op) for op in names.values()}
+    assert {"sac/critic", "sac/critic (grad)", "sac/actor (grad)", "sac/adam", "sac/target"} <= scopes
+    assert scope('jit(f)/smm.update/smm.sac/transpose(jvp(smm.update/smm.sac/smm.critic))/dot') == \
+        "update/sac/critic (grad)"
+    assert scope("jit(f)/while/body/add") == "other"

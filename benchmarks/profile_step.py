@@ -54,7 +54,8 @@ def kernel_events(xplane: Path):
 
 
 def _hlo_op(ev) -> str:
-    """The HLO instruction a kernel event ran (its ``hlo_op`` stat), else the event's name."""
+    """The HLO instruction a kernel event ran (its ``hlo_op`` stat), else the event's name (on a GPU,
+    the fusion's name with ``_N`` for HLO's ``.N``: looked up both ways)."""
     return next((str(v) for k, v in ev.stats if k == "hlo_op"), ev.name)
 
 
@@ -144,7 +145,7 @@ def main(argv=None):
         for name, op, t in evs:
             by_name[name] += t
             count[name] += 1
-            sc = scope(names.get(op, ""))
+            sc = scope(names.get(op) or names.get(re.sub(r"_(\d+)$", r".\1", op), ""))
             by_scope[sc] += t
             scope_count[sc] += 1
         fams = collections.Counter()

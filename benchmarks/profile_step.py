@@ -54,9 +54,11 @@ def kernel_events(xplane: Path):
 
 
 def _hlo_op(ev) -> str:
-    """The HLO instruction a kernel event ran (its ``hlo_op`` stat), else the event's name (on a GPU,
-    the fusion's name with ``_N`` for HLO's ``.N``: looked up both ways)."""
-    return next((str(v) for k, v in ev.stats if k == "hlo_op"), ev.name)
+    """The HLO instruction a kernel event ran: its ``hlo_op`` stat, except where that names the
+    CUDA graph the kernel ran in (``command_buffer_N``, XLA's default on a GPU), else the event's
+    name (on a GPU the fusion's name, with ``_N`` for HLO's ``.N``: looked up both ways)."""
+    op = next((str(v) for k, v in ev.stats if k == "hlo_op"), "")
+    return ev.name if not op or op.startswith("command_buffer") else op
 
 
 def op_names(hlo_text: str) -> dict:

@@ -1,9 +1,8 @@
 """``make_train(config, env) -> train(key) -> (TrainState, metrics)``: a whole SMM run as one scan.
 
 One *step* acts in all ``num_envs`` envs at once, stores the transitions, counts the new states in
-the visitation histogram, draws ``updates_per_step`` replay batches (one gather) and does one
-gradient update on each: VAE step (if q is the VAE) -> pseudo-reward (with d before its step) -> d
-step -> SAC step. An
+the visitation histogram and then does ``updates_per_step`` gradient updates, each: sample a batch
+-> VAE step (if q is the VAE) -> pseudo-reward (with d before its step) -> d step -> SAC step. An
 *epoch* is a ``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. The first
 ``learning_starts`` env steps act uniformly at random, and updates start once that many (and at
 least one batch) are stored; this warm-up is part of the first epoch(s), so one scan body (and one
@@ -204,10 +203,10 @@ def make_train(cfg: config_lib.Config, env=None):
         return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
 
     @jax.named_scope("smm.update")
-    def update(ts: TrainState, key, rows):
-        """One gradient update of q (VAE), d and SAC on a replay batch (``rows``, still packed)."""
-        k_vae, k_sac = jax.random.split(key)
-        b = replay.unpack(ts.buffer, rows)
+    def update(ts: TrainState, key):
+        """One gradient update of q (VAE), d and SAC on a replay batch."""
+        k_batch, k_vae, k_sac = jax.random.split(key, 3)
+        b = replay.sample(ts.buffer, k_batch, B)
         m = {}
         vae_state = ts.vae
         if q.kind == "vae":
@@ -274,8 +273,7 @@ def make_train(cfg: config_lib.Config, env=None):
 
     def no_updates(ts: TrainState):
         if "update" not in shapes:
-            shapes["update"] = jax.eval_shape(
-                lambda t: update(t, jax.random.split(t.rng)[0], replay.sample_rows(t.buffer, t.rng, B))[1], ts)
+            shapes["update"] = jax.eval_shape(lambda t: update(t, jax.random.split(t.rng)[0])[1], ts)
         return ts, zeros_like_tree(shapes["update"])
 
     # Metrics are summed in the scans' carries, not stacked as their outputs and reduced after:
@@ -284,15 +282,13 @@ def make_train(cfg: config_lib.Config, env=None):
     def updates(ts: TrainState):
         if U == 0:   # updates switched off (benchmarks: trainer overhead over the raw env)
             return no_updates(ts)
-        rng, key, k_batch = jax.random.split(ts.rng, 3)
-        # The buffer does not change during a step's updates: draw all U batches in one gather.
-        rows = replay.sample_rows(ts.buffer, k_batch, (U, B))
+        rng, key = jax.random.split(ts.rng)
 
-        def one(carry, xs):
+        def one(carry, k):
             ts, total = carry
-            ts, m = update(ts, *xs)
+            ts, m = update(ts, k)
             return (ts, jax.tree.map(jnp.add, total, m)), None
-        (ts, total), _ = jax.lax.scan(one, no_updates(ts.replace(rng=rng)), (jax.random.split(key, U), rows))
+        (ts, total), _ = jax.lax.scan(one, no_updates(ts.replace(rng=rng)), jax.random.split(key, U))
         return ts, jax.tree.map(lambda v: v / U, total)
 
     def step(ts: TrainState):

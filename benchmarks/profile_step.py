@@ -30,8 +30,9 @@ from smm_jax.cli import parse_sets  # noqa: E402
 
 
 def kernel_events(xplane: Path):
-    """(name, hlo_op, duration_ns) of every device kernel (the GPU planes' stream lines) or, with no GPU plane,
-    of every XLA:CPU thunk on the host plane's lines."""
+    """(name, hlo_op, launch, duration_ns) of every device kernel (the GPU planes' stream lines; launch
+    is its grid and block, e.g. ``grid:8,1,1 block:64,1,1``) or, with no GPU plane, of every XLA:CPU
+    thunk on the host plane's lines (launch empty)."""
     prof = jax.profiler.ProfileData.from_file(str(xplane))
     gpu = [p for p in prof.planes if p.name.startswith("/device:GPU")]
     out = []
@@ -39,7 +40,7 @@ def kernel_events(xplane: Path):
         for plane in gpu:
             for line in plane.lines:
                 if line.name.startswith("Stream") or "Compute" in line.name:
-                    out += [(ev.name, _hlo_op(ev), ev.duration_ns) for ev in line.events]
+                    out += [(ev.name, _hlo_op(ev), _launch(ev), ev.duration_ns) for ev in line.events]
         return "gpu", out
     for plane in prof.planes:
         if plane.name.startswith("/host:CPU"):
@@ -49,7 +50,7 @@ def kernel_events(xplane: Path):
                     # (containers -- while, conditional, call -- are left out: their bodies are counted)
                     if (re.match(r"^[a-z_\-]+(\.\d+)*$", ev.name) and not ev.name.startswith("py")
                             and not re.match(r"^(while|conditional|call)\b", ev.name)):
-                        out.append((ev.name, _hlo_op(ev), ev.duration_ns))
+                        out.append((ev.name, _hlo_op(ev), "", ev.duration_ns))
     return "cpu", out
 
 
@@ -59,6 +60,13 @@ def _hlo_op(ev) -> str:
     name (on a GPU the fusion's name, with ``_N`` for HLO's ``.N``: looked up both ways)."""
     op = next((str(v) for k, v in ev.stats if k == "hlo_op"), "")
     return ev.name if not op or op.startswith("command_buffer") else op
+
+
+def _launch(ev) -> str:
+    """A GPU kernel's grid and block sizes, from its ``kernel_details`` stat (a GEMM on a grid of
+    a few blocks leaves most of the GPU's SMs idle)."""
+    details = next((str(v) for k, v in ev.stats if k == "kernel_details"), "")
+    return " ".join(w for w in details.split() if w.startswith(("grid:", "block:")))
 
 
 def op_names(hlo_text: str) -> dict:
@@ -144,12 +152,15 @@ def main(argv=None):
         total = sum(t for *_, t in evs)
         by_name, count = collections.Counter(), collections.Counter()
         by_scope, scope_count = collections.Counter(), collections.Counter()
-        for name, op, t in evs:
+        scope_of, launch_of = {}, {}
+        for name, op, launch, t in evs:
             by_name[name] += t
             count[name] += 1
             sc = scope(names.get(op) or names.get(re.sub(r"_(\d+)$", r".\1", op), ""))
             by_scope[sc] += t
             scope_count[sc] += 1
+            scope_of.setdefault(name, sc)
+            launch_of.setdefault(name, launch)
         fams = collections.Counter()
         for name, t in by_name.items():
             fams[family(name)] += t
@@ -159,7 +170,8 @@ def main(argv=None):
              "scopes": [{"scope": k, "share": v / total, "us_per_train_step": v / 1e3 / steps,
                          "kernels_per_train_step": scope_count[k] / steps} for k, v in by_scope.most_common()],
              "top": [{"name": n[:160], "share": t / total, "us_per_train_step": t / 1e3 / steps,
-                      "calls_per_train_step": count[n] / steps} for n, t in by_name.most_common(a.top)]}
+                      "calls_per_train_step": count[n] / steps, "scope": scope_of[n], "launch": launch_of[n]}
+                     for n, t in by_name.most_common(a.top)]}
         res["runs"].append(r)
         print(f"S={s}: {r['device_us_per_train_step']:.0f} us device time and {r['kernels_per_train_step']:.0f} "
               f"kernels per train step ({kind})")
@@ -169,10 +181,10 @@ def main(argv=None):
         for row in r["scopes"]:
             print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['kernels_per_train_step']:7.1f}  "
                   f"{row['scope']}")
-        print("    top kernels (share, us and calls per train step):")
+        print("    top kernels (share, us and calls per train step, name, smm scope, launch):")
         for row in r["top"]:
             print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['calls_per_train_step']:6.1f}x  "
-                  f"{row['name'][:100]}")
+                  f"{row['name'][:60]}  [{row['scope']}] {row['launch']}")
         del ts, epoch
     summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_step}/step "
                f"{'x'.join(map(str, cfg.sac.hidden))}, per train step: " + "; ".join(

@@ -159,3 +159,11 @@ def test_profile_step_names_each_kernel_after_its_smm_scope():
     assert scope('jit(f)/smm.update/smm.sac/transpose(jvp(smm.update/smm.sac/smm.critic))/dot') == \
         "update/sac/critic (grad)"
     assert scope("jit(f)/while/body/add") == "other"
+    # a GPU kernel run inside a CUDA graph: its hlo_op names the graph, so its own name is used
+    from types import SimpleNamespace
+
+    from benchmarks.profile_step import _hlo_op, _launch
+    ev = SimpleNamespace(name="gemm_fusion_dot_69", stats=[("hlo_op", "command_buffer_209"), (
+        "kernel_details", "regs:63 static_shared:0 dynamic_shared:18432 grid:8,1,1 block:64,1,1 occ_pct:37.")])
+    assert _hlo_op(ev) == "gemm_fusion_dot_69" and _launch(ev) == "grid:8,1,1 block:64,1,1"
+    assert _hlo_op(SimpleNamespace(name="x", stats=[("hlo_op", "fusion.3")])) == "fusion.3"

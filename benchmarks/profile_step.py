@@ -5,8 +5,10 @@ kernel (GPU) or per XLA op (CPU).
 For each S it reports the device time per train step, the number of kernels launched per train
 step, the top kernels by time with their share, and the time and kernels per piece of the trainer:
 each kernel's HLO instruction is looked up in the compiled program, whose metadata names the
-``smm.*`` scopes (``jax.named_scope``) it was traced in, e.g. ``update/sac/critic (grad)``. The raw trace (``*.xplane.pb``) is kept under
-``--trace-dir`` so it can be read again with ``jax.profiler.ProfileData.from_file``.
+``smm.*`` scopes (``jax.named_scope``) it was traced in, e.g. ``update/sac/critic (grad)``
+(XLA:CPU's library GEMMs carry no op_name and count as ``other``). The raw trace
+(``*.xplane.pb``) is kept under ``--trace-dir`` so it can be read again with
+``jax.profiler.ProfileData.from_file``.
 
     python -m benchmarks.profile_step --seeds 1 64 --set train.num_envs=16 train.updates_per_step=1 \
         train.steps_per_epoch=1024
@@ -142,7 +144,7 @@ def main(argv=None):
         ts = jax.jit(jax.vmap(train.init))(jax.random.split(jax.random.key(0), s))
         epoch = jax.jit(vmap_epoch(train.epoch)).lower(ts).compile()   # run what op_names reads
         names = op_names(epoch.as_text())
-        ts, _ = jax.block_until_ready(epoch(ts))       # compile + the warm-up epoch
+        ts, _ = jax.block_until_ready(epoch(ts))       # the warm-up epoch
         ts, _ = jax.block_until_ready(epoch(ts))       # one learning epoch untraced
         d = root / f"S{s}"
         with jax.profiler.trace(str(d)):

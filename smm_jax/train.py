@@ -14,6 +14,10 @@ The returned ``train`` also carries ``train.init(key)``, ``train.epoch(state)`` 
 one program (epoch by epoch: ``jax.vmap(train.init)`` and ``vmap_epoch(train.epoch)``);
 ``jax.vmap(lambda c, k: make_train(c, env)(k))(config.stack(cfg, ...), keys)`` sweeps
 hyperparameters too.
+
+The pieces are traced under ``smm.*`` named scopes (``smm.env_step``, ``smm.env``, ``smm.update``,
+``smm.d``, ``smm.sac``, ``smm.critic``, ``smm.actor``, ``smm.adam``, ...), so a profile (xprof, or
+``python -m benchmarks.profile_step``) can say which piece each kernel belongs to.
 """
 from __future__ import annotations
 

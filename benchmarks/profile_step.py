@@ -7,8 +7,9 @@ step, the top kernels by time with their share, and the time and kernels per pie
 each kernel's HLO instruction is looked up in the compiled program, whose metadata names the
 ``smm.*`` scopes (``jax.named_scope``) it was traced in, e.g. ``update/sac/critic (grad)``
 (XLA:CPU's library GEMMs carry no op_name and count as ``other``). The raw trace
-(``*.xplane.pb``) is kept under ``--trace-dir`` so it can be read again with
-``jax.profiler.ProfileData.from_file``.
+(``*.xplane.pb``), the compiled program (``epoch.hlo.txt.gz``) and ``meta.json`` are kept under
+``--trace-dir``/S<seeds>; ``--from-trace DIR`` summarises them again without running anything
+(copy those three files per S back from a GPU machine and re-read them here).
 
     python -m benchmarks.profile_step --seeds 1 64 --set train.num_envs=16 train.updates_per_step=1 \
         train.steps_per_epoch=1024
@@ -17,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import collections
+import gzip
+import json
 import re
 import sys
 import tempfile
@@ -122,6 +125,56 @@ def family(name: str) -> str:
     return "elementwise/other fusion"
 
 
+def summarise(d: Path, top: int) -> dict:
+    """The traced epoch under ``d`` (its ``*.xplane.pb``, ``epoch.hlo.txt.gz`` and ``meta.json``):
+    device time and kernels per train step, by kernel family and by smm scope, and the top kernels."""
+    meta = json.loads((d / "meta.json").read_text())
+    s, steps = meta["seeds"], meta["train_steps_per_epoch"]
+    with gzip.open(d / "epoch.hlo.txt.gz", "rt") as f:
+        names = op_names(f.read())
+    xplane = sorted(d.rglob("*.xplane.pb"))[-1]
+    kind, evs = kernel_events(xplane)
+    total = sum(t for *_, t in evs)
+    by_name, count = collections.Counter(), collections.Counter()
+    by_scope, scope_count = collections.Counter(), collections.Counter()
+    scope_of, launch_of = {}, {}
+    for name, op, launch, t in evs:
+        by_name[name] += t
+        count[name] += 1
+        sc = scope(names.get(op) or names.get(re.sub(r"_(\d+)$", r".\1", op), ""))
+        by_scope[sc] += t
+        scope_count[sc] += 1
+        scope_of.setdefault(name, sc)
+        launch_of.setdefault(name, launch)
+    fams = collections.Counter()
+    for name, t in by_name.items():
+        fams[family(name)] += t
+    return {"seeds": s, "device": kind, "trace": str(xplane),
+            "device_us_per_train_step": total / 1e3 / steps, "kernels_per_train_step": len(evs) / steps,
+            "families": {k: v / total for k, v in fams.most_common()},
+            "scopes": [{"scope": k, "share": v / total, "us_per_train_step": v / 1e3 / steps,
+                        "kernels_per_train_step": scope_count[k] / steps} for k, v in by_scope.most_common()],
+            "top": [{"name": n[:160], "share": t / total, "us_per_train_step": t / 1e3 / steps,
+                     "calls_per_train_step": count[n] / steps, "scope": scope_of[n], "launch": launch_of[n]}
+                    for n, t in by_name.most_common(top)]}
+
+
+def show(r: dict) -> dict:
+    print(f"S={r['seeds']}: {r['device_us_per_train_step']:.0f} us device time and "
+          f"{r['kernels_per_train_step']:.0f} kernels per train step ({r['device']})")
+    for k, v in r["families"].items():
+        print(f"    {v:6.1%}  {k}")
+    print("    by smm scope (share, us and kernels per train step):")
+    for row in r["scopes"]:
+        print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['kernels_per_train_step']:7.1f}  "
+              f"{row['scope']}")
+    print("    top kernels (share, us and calls per train step, name, smm scope, launch):")
+    for row in r["top"]:
+        print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['calls_per_train_step']:6.1f}x  "
+              f"{row['name'][:60]}  [{row['scope']}] {row['launch']}")
+    return r
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 8])
@@ -129,7 +182,15 @@ def main(argv=None):
     p.add_argument("--top", type=int, default=12)
     p.add_argument("--trace-dir", type=Path, default=None, help="keep the traces here (default: a temp dir)")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, as smm-jax train --set")
+    p.add_argument("--from-trace", type=Path, default=None, metavar="DIR",
+                   help="summarise the traces kept under DIR (a --trace-dir of an earlier run, e.g. one copied back "
+                        "from a GPU machine) again, without running anything; records nothing")
     a = p.parse_args(argv)
+    if a.from_trace:
+        runs = [d for d in sorted(a.from_trace.glob("S*")) if (d / "meta.json").exists()]
+        if not runs:
+            raise SystemExit(f"--from-trace: no S<seeds>/meta.json under {a.from_trace} (a --trace-dir of this benchmark)")
+        return [show(summarise(d, a.top)) for d in runs]
     cfg = override(default_config(a.env, "smm"), {"smm.num_skills": 4, "density.kind": "histogram",
                                                   **parse_sets(a.set)})
     cfg = override(cfg, {"train.learning_starts": cfg.train.batch_size,
@@ -143,50 +204,16 @@ def main(argv=None):
     for s in a.seeds:
         ts = jax.jit(jax.vmap(train.init))(jax.random.split(jax.random.key(0), s))
         epoch = jax.jit(vmap_epoch(train.epoch)).lower(ts).compile()   # run what op_names reads
-        names = op_names(epoch.as_text())
+        d = root / f"S{s}"
+        d.mkdir(parents=True, exist_ok=True)
+        with gzip.open(d / "epoch.hlo.txt.gz", "wt") as f:     # kept with the trace, for --from-trace
+            f.write(epoch.as_text())
+        (d / "meta.json").write_text(json.dumps({"seeds": s, "train_steps_per_epoch": steps}))
         ts, _ = jax.block_until_ready(epoch(ts))       # the warm-up epoch
         ts, _ = jax.block_until_ready(epoch(ts))       # one learning epoch untraced
-        d = root / f"S{s}"
         with jax.profiler.trace(str(d)):
             ts, _ = jax.block_until_ready(epoch(ts))
-        xplane = sorted(d.rglob("*.xplane.pb"))[-1]
-        kind, evs = kernel_events(xplane)
-        total = sum(t for *_, t in evs)
-        by_name, count = collections.Counter(), collections.Counter()
-        by_scope, scope_count = collections.Counter(), collections.Counter()
-        scope_of, launch_of = {}, {}
-        for name, op, launch, t in evs:
-            by_name[name] += t
-            count[name] += 1
-            sc = scope(names.get(op) or names.get(re.sub(r"_(\d+)$", r".\1", op), ""))
-            by_scope[sc] += t
-            scope_count[sc] += 1
-            scope_of.setdefault(name, sc)
-            launch_of.setdefault(name, launch)
-        fams = collections.Counter()
-        for name, t in by_name.items():
-            fams[family(name)] += t
-        r = {"seeds": s, "device": kind, "trace": str(xplane),
-             "device_us_per_train_step": total / 1e3 / steps, "kernels_per_train_step": len(evs) / steps,
-             "families": {k: v / total for k, v in fams.most_common()},
-             "scopes": [{"scope": k, "share": v / total, "us_per_train_step": v / 1e3 / steps,
-                         "kernels_per_train_step": scope_count[k] / steps} for k, v in by_scope.most_common()],
-             "top": [{"name": n[:160], "share": t / total, "us_per_train_step": t / 1e3 / steps,
-                      "calls_per_train_step": count[n] / steps, "scope": scope_of[n], "launch": launch_of[n]}
-                     for n, t in by_name.most_common(a.top)]}
-        res["runs"].append(r)
-        print(f"S={s}: {r['device_us_per_train_step']:.0f} us device time and {r['kernels_per_train_step']:.0f} "
-              f"kernels per train step ({kind})")
-        for k, v in r["families"].items():
-            print(f"    {v:6.1%}  {k}")
-        print("    by smm scope (share, us and kernels per train step):")
-        for row in r["scopes"]:
-            print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['kernels_per_train_step']:7.1f}  "
-                  f"{row['scope']}")
-        print("    top kernels (share, us and calls per train step, name, smm scope, launch):")
-        for row in r["top"]:
-            print(f"    {row['share']:6.1%} {row['us_per_train_step']:8.1f} us {row['calls_per_train_step']:6.1f}x  "
-                  f"{row['name'][:60]}  [{row['scope']}] {row['launch']}")
+        res["runs"].append(show(summarise(d, a.top)))
         del ts, epoch
     summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_step}/step "
                f"{'x'.join(map(str, cfg.sac.hidden))}, per train step: " + "; ".join(

@@ -167,3 +167,32 @@ def test_profile_step_names_each_kernel_after_its_smm_scope():
         "kernel_details", "regs:63 static_shared:0 dynamic_shared:18432 grid:8,1,1 block:64,1,1 occ_pct:37.")])
     assert _hlo_op(ev) == "gemm_fusion_dot_69" and _launch(ev) == "grid:8,1,1 block:64,1,1"
     assert _hlo_op(SimpleNamespace(name="x", stats=[("hlo_op", "fusion.3")])) == "fusion.3"
+
+
+def test_profile_step_summarises_a_kept_trace(tmp_path):
+    """profile_step keeps the compiled program and the trace together, and ``summarise`` (what
+    ``--from-trace`` runs) attributes the traced kernels' time to their smm scopes."""
+    import gzip
+    import json
+
+    from benchmarks.profile_step import main, summarise
+
+    @jax.named_scope("smm.piece")
+    def piece(x):
+        return jnp.tanh(x @ x) + 1.0
+
+    f = jax.jit(lambda x: piece(x) * 2.0).lower(jnp.ones((64, 64))).compile()
+    d = tmp_path / "S1"
+    d.mkdir()
+    with gzip.open(d / "epoch.hlo.txt.gz", "wt") as fh:
+        fh.write(f.as_text())
+    (d / "meta.json").write_text(json.dumps({"seeds": 1, "train_steps_per_epoch": 2}))
+    jax.block_until_ready(f(jnp.ones((64, 64))))
+    with jax.profiler.trace(str(d)):
+        jax.block_until_ready(f(jnp.ones((64, 64))))
+    r = summarise(d, 3)
+    assert r["seeds"] == 1 and r["kernels_per_train_step"] > 0
+    assert "piece" in {row["scope"] for row in r["scopes"]}
+    assert len(main(["--from-trace", str(tmp_path)])) == 1
+    with pytest.raises(SystemExit, match="no S<seeds>/meta.json"):
+        main(["--from-trace", str(tmp_path / "none")])

@@ -47,6 +47,19 @@ def seeds_epoch(train, plain_vmap: bool):
     return (jax.vmap if plain_vmap else vmap_epoch)(train.epoch)
 
 
+def unroll_substeps(env):
+    """Benchmark-only A/B (not in the package until it is measured to pay): the env's physics
+    substeps, brax ``PipelineEnv.pipeline_step``'s ``lax.scan`` over ``n_frames``, fully unrolled,
+    so the step has no substep loop (on a GPU a loop iteration adds a condition and copies of the
+    carried physics state). Same physics; patches this env object only."""
+    def pipeline_step(pipeline_state, action):
+        def f(state, _):
+            return env._pipeline.step(env.sys, state, action, env._debug), None
+        return jax.lax.scan(f, pipeline_state, (), env._n_frames, unroll=True)[0]
+    env.pipeline_step = pipeline_step
+    return env
+
+
 def record(name: str, results: dict, summary: str) -> Path:
     """Writes results/NAME-<date>.json (NAME-<date>-<n>.json for the n-th run of a day, so an
     earlier run is never overwritten) and appends one line to RESULTS.md."""

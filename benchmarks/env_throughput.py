@@ -8,6 +8,7 @@ benchmarks/results/env_throughput-<date>.json and appends one line to benchmarks
     python -m benchmarks.env_throughput --n 1 64 1024            # CPU
     python -m benchmarks.env_throughput --n 1 64 1024 4096 16384 # GPU
     python -m benchmarks.env_throughput --envs point_star point_star:jacobian=sparse   # an A/B of options
+    python -m benchmarks.env_throughput --envs point_star point_star:unroll_substeps=True   # substeps unrolled
 """
 from __future__ import annotations
 
@@ -23,11 +24,12 @@ import jax.numpy as jnp  # noqa: E402
 from brax import envs as brax_envs  # noqa: E402
 
 import envs  # noqa: E402
-from benchmarks.common import record, timed  # noqa: E402
+from benchmarks.common import record, timed, unroll_substeps  # noqa: E402
 
 
 def build(spec):
-    """``NAME`` or ``NAME:key=value,key=value`` (values as Python literals, else strings)."""
+    """``NAME`` or ``NAME:key=value,key=value`` (values as Python literals, else strings); the option
+    ``unroll_substeps=True`` is the benchmark's own (``common.unroll_substeps``), not the env's."""
     name, _, opts = spec.partition(":")
     if name == "brax_ant":
         return brax_envs.get_environment("ant", backend="mjx")
@@ -38,7 +40,9 @@ def build(spec):
             kw[k] = ast.literal_eval(v)
         except (ValueError, SyntaxError):
             kw[k] = v
-    return envs.make(name, **kw)
+    unroll = kw.pop("unroll_substeps", False)
+    env = envs.make(name, **kw)
+    return unroll_substeps(env) if unroll else env
 
 
 def measure(env, n, steps, repeats):

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The issue-9 GPU profile in one device call of under 10 minutes, from the repo root:
 #   bash benchmarks/gpu_profile.sh OUT_DIR [python]
-# 1. profile_step at the million-step config (8 seeds, 16 updates per vector step) and at the
-#    seed-scaling config (1 and 64 seeds, 1 update per vector step): per-scope tables;
-# 2. million_steps with XLA's default GEMM tilings and with the exhaustive tiling search.
-# Copies back into OUT_DIR only what a later CPU session needs, in at most 7 files: RESULTS.md, this
-# run's JSON, and two archives of what `python -m benchmarks.profile_step --from-trace` reads.
+# profile_step at the million-step config (8 seeds, 16 updates per vector step) and at the
+# seed-scaling config (1 and 64 seeds, 1 update per vector step), for per-scope tables; the
+# million-step run as it is, with the physics substeps unrolled (benchmarks.common.unroll_substeps;
+# also env_throughput's A/B of it) and with XLA's exhaustive GEMM tiling search.
+# Leaves in OUT_DIR only what a later CPU session needs, in 5 files (below).
 # A step that fails or times out is reported and the next one still runs; exit 1 if any failed.
 set -u
 OUT=${1:?usage: bash benchmarks/gpu_profile.sh OUT_DIR [python]}
@@ -24,16 +24,20 @@ step() {   # step LIMIT_SECONDS ARGS...
   [ "$rc" -eq 0 ] || status=1
 }
 S="train.num_envs=16 train.steps_per_epoch=1024"
-step 110 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
-step 130 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
-step 90 "$PY" -m benchmarks.million_steps --seeds 8 --num-envs 16 --seconds 20
-XLA_FLAGS="--xla_gpu_exhaustive_tiling_search=true${XLA_FLAGS:+ $XLA_FLAGS}" \
-  step 150 "$PY" -m benchmarks.million_steps --seeds 8 --num-envs 16 --seconds 20
+M="-m benchmarks.million_steps --seeds 8 --num-envs 16 --seconds 20"
+step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
+step 75 "$PY" $M
+step 80 "$PY" $M --unroll-substeps
+step 60 "$PY" -m benchmarks.env_throughput --envs point_star point_star:unroll_substeps=True --n 16 1024 --repeats 3
+step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
+XLA_FLAGS="--xla_gpu_exhaustive_tiling_search=true${XLA_FLAGS:+ $XLA_FLAGS}" step 120 "$PY" $M
+# What comes back from the device is at most 8 files of at most 16 MiB: RESULTS.md as it is, this
+# run's JSON in results.tgz, the compiled programs + meta in programs.tgz, and the traces of each
+# profiled config in their own archive. Unpack them all into one folder; then
+# `python -m benchmarks.profile_step --from-trace FOLDER/prof_smm_prof_u16` (or _u1) re-reads one.
 cp benchmarks/RESULTS.md "$OUT/"
-for f in $(git ls-files --others --exclude-standard benchmarks/results 2>/dev/null); do cp "$f" "$OUT/"; done
-# Two archives, not a file per trace: the device tool returns only a few files per call.
-# programs.tgz (meta.json + epoch.hlo.txt.gz, small) and traces.tgz (the *.xplane.pb, large);
-# unpack both into one folder and run profile_step --from-trace on its prof_* folders.
+new_json=$(git ls-files --others --exclude-standard benchmarks/results 2>/dev/null)
+[ -n "$new_json" ] && tar czf "$OUT/results.tgz" $new_json
 stage=$(mktemp -d)
 for run in /tmp/smm_prof_u16 /tmp/smm_prof_u1; do
   for d in "$run"/S*; do
@@ -46,7 +50,8 @@ for run in /tmp/smm_prof_u16 /tmp/smm_prof_u1; do
   done
 done
 if ls "$stage" | grep -q .; then
-  (cd "$stage" && tar czf "$OUT/programs.tgz" --exclude=trace prof_* && tar czf "$OUT/traces.tgz" prof_*/*/trace)
+  (cd "$stage" && tar czf "$OUT/programs.tgz" --exclude=trace prof_* &&
+   for r in prof_*; do tar czf "$OUT/traces_${r#prof_smm_prof_}.tgz" "$r"/*/trace; done)
 fi
 rm -rf "$stage"
 echo "=== done in $((SECONDS - t0))s, status $status"

@@ -14,8 +14,9 @@ import time
 
 import jax
 
-from benchmarks.common import add_plain_vmap_option, record, seeds_epoch
+from benchmarks.common import add_plain_vmap_option, record, seeds_epoch, unroll_substeps
 from smm_jax import default_config, make_train, override
+from smm_jax.train import make_env
 
 
 def main(argv=None):
@@ -28,6 +29,8 @@ def main(argv=None):
     p.add_argument("--seconds", type=float, default=240.0, help="stop after this much steady state")
     p.add_argument("--capacity", type=int, default=1_000_000, help="replay capacity per seed")
     add_plain_vmap_option(p)
+    p.add_argument("--unroll-substeps", action="store_true",
+                   help="the env's physics substeps unrolled (benchmarks.common.unroll_substeps), for an A/B")
     args = p.parse_args(argv)
     n = args.num_envs
     spe = (args.steps_per_epoch // n) * n
@@ -36,7 +39,7 @@ def main(argv=None):
         "train.steps_per_epoch": spe, "train.total_env_steps": (args.steps // spe) * spe,
         "sac.hidden": (args.hidden, args.hidden), "smm.disc_hidden": (args.hidden, args.hidden),
         "train.buffer_capacity": args.capacity})
-    train = make_train(cfg)
+    train = make_train(cfg, unroll_substeps(make_env(cfg)) if args.unroll_substeps else None)
     keys = jax.random.split(jax.random.key(0), args.seeds)
     t0 = time.perf_counter()
     ts = jax.jit(jax.vmap(train.init))(keys)
@@ -53,13 +56,14 @@ def main(argv=None):
     steps_per_s = (done - 1) * spe / max(steady, 1e-9)           # per seed
     projected = compile_and_first + (train.num_epochs - 1) * spe / max(steps_per_s, 1e-9)
     res = {"vmap": "plain jax.vmap" if args.plain_vmap else "vmap_epoch",
-           "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
+           "unroll_substeps": args.unroll_substeps, "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
            "env_steps_per_seed": train.num_epochs * spe, "epochs_run": done, "compile_and_first_epoch_s": compile_and_first,
            "env_steps_per_s_per_seed": steps_per_s, "env_steps_per_s_total": steps_per_s * args.seeds,
            "updates_per_s_total": steps_per_s * args.seeds, "projected_total_s": projected,
            "goal_hits_last_epoch": jax.device_get(m["goal_hits"]).tolist()}
     summary = (f"point_star SMM K=4, {args.seeds} seeds x {train.num_epochs * spe:,} env steps, 1 update/env step, "
-               f"N={n}, {args.hidden}x{args.hidden}, replay {args.capacity:,}{', plain jax.vmap' if args.plain_vmap else ''}: {steps_per_s:.0f} env steps/s per seed "
+               f"N={n}, {args.hidden}x{args.hidden}, replay {args.capacity:,}{', plain jax.vmap' if args.plain_vmap else ''}"
+               f"{', substeps unrolled' if args.unroll_substeps else ''}: {steps_per_s:.0f} env steps/s per seed "
                f"({steps_per_s * args.seeds:.0f} total = updates/s total), compile+first epoch "
                f"{compile_and_first:.0f} s, projected {projected:.0f} s for the whole run "
                f"({'ran to the end' if done == train.num_epochs else f'{done} of {train.num_epochs} epochs run'})")

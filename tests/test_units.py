@@ -196,3 +196,24 @@ def test_profile_step_summarises_a_kept_trace(tmp_path):
     assert len(main(["--from-trace", str(tmp_path)])) == 1
     with pytest.raises(SystemExit, match="no S<seeds>/meta.json"):
         main(["--from-trace", str(tmp_path / "none")])
+
+
+def test_benchmark_unroll_substeps_keeps_the_physics():
+    """benchmarks.common.unroll_substeps (an A/B of the physics substep loop) steps point_star to
+    the same states as the env's own scan."""
+    import envs
+    from benchmarks.common import unroll_substeps
+
+    plain, unrolled = envs.make("point_star"), unroll_substeps(envs.make("point_star"))
+    a = jnp.array([0.7, -0.4])
+
+    def run(env):
+        s = env.reset(jax.random.key(0))
+        for _ in range(3):
+            s = jax.jit(env.step)(s, a)
+        return s.obs
+
+    np.testing.assert_allclose(np.asarray(run(unrolled)), np.asarray(run(plain)), rtol=1e-6, atol=1e-7)
+    s = plain.reset(jax.random.key(0))
+    tag = f"unroll={plain._n_frames}"     # the substep scan, unrolled in one and not the other
+    assert tag in str(jax.make_jaxpr(unrolled.step)(s, a)) and tag not in str(jax.make_jaxpr(plain.step)(s, a))

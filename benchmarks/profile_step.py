@@ -59,25 +59,30 @@ def kernel_events(xplane: Path):
     return "cpu", out
 
 
+def _stat(ev, key: str) -> str:
+    return next((str(v) for k, v in ev.stats if k == key), "")
+
+
 def _hlo_op(ev) -> str:
     """The HLO instruction a kernel event ran: its ``hlo_op`` stat, except where that names the
     CUDA graph the kernel ran in (``command_buffer_N``, XLA's default on a GPU), else the event's
-    name (on a GPU the fusion's name, with ``_N`` for HLO's ``.N``: looked up both ways)."""
-    op = next((str(v) for k, v in ev.stats if k == "hlo_op"), "")
+    name (on a GPU the fusion's name as a kernel name, which ``op_names`` also knows)."""
+    op = _stat(ev, "hlo_op")
     return ev.name if not op or op.startswith("command_buffer") else op
 
 
 def _launch(ev) -> str:
     """A GPU kernel's grid and block sizes, from its ``kernel_details`` stat (a GEMM on a grid of
     a few blocks leaves most of the GPU's SMs idle)."""
-    details = next((str(v) for k, v in ev.stats if k == "kernel_details"), "")
+    details = _stat(ev, "kernel_details")
     return " ".join(w for w in details.split() if w.startswith(("grid:", "block:")))
 
 
 def op_names(hlo_text: str) -> dict:
-    """HLO instruction name -> its metadata op_name, for every instruction of a compiled program;
-    an instruction with none (XLA:CPU's library fusions) takes the one its called computation's
-    root (else first named instruction) has."""
+    """HLO instruction name -> its metadata op_name, for every instruction of a compiled program,
+    also under the name its GPU kernel gets (``.`` -> ``_``: ``gemm_fusion_dot.69`` runs as
+    ``gemm_fusion_dot_69``); an instruction with none (XLA:CPU's library fusions) takes the one its
+    called computation's root (else first named instruction) has."""
     inst = re.compile(r'^\s+(ROOT\s+)?%?([\w.\-]+)\s*=')
     named, calls, comp_op = {}, {}, {}
     comp = None
@@ -98,7 +103,7 @@ def op_names(hlo_text: str) -> dict:
             if c:
                 calls[m.group(2)] = c.group(1)
     named.update({k: comp_op[c] for k, c in calls.items() if c in comp_op})
-    return named
+    return {**{k.replace(".", "_"): v for k, v in named.items()}, **named}
 
 
 def scope(op_name: str) -> str:
@@ -141,7 +146,7 @@ def summarise(d: Path, top: int) -> dict:
     for name, op, launch, t in evs:
         by_name[name] += t
         count[name] += 1
-        sc = scope(names.get(op) or names.get(re.sub(r"_(\d+)$", r".\1", op), ""))
+        sc = scope(names.get(op, ""))
         by_scope[sc] += t
         scope_count[sc] += 1
         scope_of.setdefault(name, sc)

@@ -7,8 +7,9 @@ so the target bootstraps from it, and only a real termination (done) cuts the bo
 
 One update takes the critic's and the actor's gradients from the same parameters and then steps
 both (as rlkit's SAC, which the paper's released code builds on, does), rather than the actor
-seeing the just-updated critic: the two gradients are independent, so XLA can compute them at the
-same time (on 2 CPU cores: an update in ~2.0 ms instead of ~2.5-2.9 ms at 256x256, batch 128).
+seeing the just-updated critic. The two gradients are then independent, which measured faster on
+2 CPU cores (an update in ~2.0 ms instead of ~2.5-2.9 ms at 256x256, batch 128), though XLA:CPU
+does not run independent work on two cores at once (``python -m benchmarks.cpu_cores``).
 """
 from __future__ import annotations
 
@@ -92,8 +93,7 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
     @jax.named_scope("smm.sac")
     def update(st: SACState, b: Batch, key):
         kc, ka = jax.random.split(key)
-        # Both gradients from the same parameters (as rlkit's SAC, the released code's base):
-        # independent, so XLA may run them at once.
+        # Both gradients from the same parameters (as rlkit's SAC, the released code's base).
         (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.q, st, b, kc)
         (lp, logp), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
         with jax.named_scope("smm.adam"):

@@ -246,7 +246,7 @@ def make_train(cfg: config_lib.Config, env=None):
                 return -jnp.mean(log_d_of(logits, b["z"])), logits
             # The reward takes log d(z|s) from d *before* its step, as the released code does: it
             # reuses the loss's forward pass, and the d step and the SAC step then don't depend on
-            # each other, so XLA can run them at the same time.
+            # each other.
             (ld, logits), g = jax.value_and_grad(disc_loss, has_aux=True)(ts.disc)
             with jax.named_scope("smm.adam"):
                 upd, disc_opt_state = disc_opt.update(g, ts.disc_opt, ts.disc)

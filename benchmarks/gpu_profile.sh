@@ -3,8 +3,10 @@
 #   bash benchmarks/gpu_profile.sh OUT_DIR [python]
 # profile_step at the million-step config (8 seeds, 16 updates per vector step) and at the
 # seed-scaling config (1 and 64 seeds, 1 update per vector step), for per-scope tables; the
-# million-step run as it is, with the physics substeps unrolled (benchmarks.common.unroll_substeps;
-# also env_throughput's A/B of it) and with XLA's exhaustive GEMM tiling search.
+# million-step run at N = 16, 64 and 128 envs (1 update per env step throughout: U = N per vector
+# step, so the env step's fixed cost is shared by N updates), at N = 64 with the physics substeps
+# unrolled (benchmarks.common.unroll_substeps), and, if time is left, with XLA's exhaustive GEMM
+# tiling search.
 # Leaves in OUT_DIR only what a later CPU session needs, in 5 files (below).
 # A step that fails or times out is reported and the next one still runs; exit 1 if any failed.
 set -u
@@ -24,13 +26,19 @@ step() {   # step LIMIT_SECONDS ARGS...
   [ "$rc" -eq 0 ] || status=1
 }
 S="train.num_envs=16 train.steps_per_epoch=1024"
-M="-m benchmarks.million_steps --seeds 8 --num-envs 16 --seconds 20"
+M="-m benchmarks.million_steps --seeds 8 --seconds 20"
 step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
 step 75 "$PY" $M
-step 80 "$PY" $M --unroll-substeps
-step 60 "$PY" -m benchmarks.env_throughput --envs point_star point_star:unroll_substeps=True --n 16 1024 --repeats 3
+step 75 "$PY" $M --num-envs 64
+step 75 "$PY" $M --num-envs 128
+step 80 "$PY" $M --num-envs 64 --unroll-substeps
 step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
-XLA_FLAGS="--xla_gpu_exhaustive_tiling_search=true${XLA_FLAGS:+ $XLA_FLAGS}" step 120 "$PY" $M
+left=$((${GPU_PROFILE_BUDGET_S:-560} - (SECONDS - t0)))
+if [ "$left" -gt 90 ]; then
+  XLA_FLAGS="--xla_gpu_exhaustive_tiling_search=true${XLA_FLAGS:+ $XLA_FLAGS}" step $((left - 15)) "$PY" $M --num-envs 64
+else
+  echo "=== skipped the exhaustive tiling search: ${left}s left of GPU_PROFILE_BUDGET_S"
+fi
 # What comes back from the device is at most 8 files of at most 16 MiB: RESULTS.md as it is, this
 # run's JSON in results.tgz, the compiled programs + meta in programs.tgz, and the traces of each
 # profiled config in their own archive. Unpack them all into one folder; then

@@ -5,8 +5,9 @@
 # seed-scaling config (1 and 64 seeds, 1 update per vector step), for per-scope tables; the
 # million-step run at N = 16, 64 and 128 envs (1 update per env step throughout: U = N per vector
 # step, so the env step's fixed cost is shared by N updates), at N = 64 with the physics substeps
-# unrolled (benchmarks.common.unroll_substeps), and, if time is left, with XLA's exhaustive GEMM
-# tiling search.
+# unrolled (benchmarks.common.unroll_substeps) and with XLA's exhaustive GEMM tiling search. The
+# most telling run first; a run that does not fit GPU_PROFILE_BUDGET_S (seconds, default 560) is
+# skipped, so a call on a short device budget still brings its archives back.
 # Leaves in OUT_DIR only what a later CPU session needs, in 5 files (below).
 # A step that fails or times out is reported and the next one still runs; exit 1 if any failed.
 set -u
@@ -17,8 +18,15 @@ export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
 mkdir -p "$OUT"
 status=0
 t0=$SECONDS
+marker=$(mktemp)   # JSON written after this is this call's
+BUDGET=${GPU_PROFILE_BUDGET_S:-560}   # seconds for all steps; a step that would not fit is skipped
 step() {   # step LIMIT_SECONDS ARGS...
   local limit=$1; shift
+  local left=$((BUDGET - (SECONDS - t0)))
+  if [ "$left" -lt "$limit" ]; then
+    echo "=== skipped (needs ${limit}s, ${left}s left of GPU_PROFILE_BUDGET_S=$BUDGET): $*"
+    return
+  fi
   echo "=== (limit ${limit}s, at $((SECONDS - t0))s): $*"
   timeout "$limit" "$@" 2>&1 | grep -v -i -E "warn|not actively maintained"
   local rc=${PIPESTATUS[0]}
@@ -27,24 +35,20 @@ step() {   # step LIMIT_SECONDS ARGS...
 }
 S="train.num_envs=16 train.steps_per_epoch=1024"
 M="-m benchmarks.million_steps --seeds 8 --seconds 20"
-step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
+# Most telling first: a step that does not fit the budget is skipped, the archives are still made.
 step 75 "$PY" $M
 step 75 "$PY" $M --num-envs 64
 step 75 "$PY" $M --num-envs 128
-step 80 "$PY" $M --num-envs 64 --unroll-substeps
+step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
 step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
-left=$((${GPU_PROFILE_BUDGET_S:-560} - (SECONDS - t0)))
-if [ "$left" -gt 90 ]; then
-  XLA_FLAGS="--xla_gpu_exhaustive_tiling_search=true${XLA_FLAGS:+ $XLA_FLAGS}" step $((left - 15)) "$PY" $M --num-envs 64
-else
-  echo "=== skipped the exhaustive tiling search: ${left}s left of GPU_PROFILE_BUDGET_S"
-fi
+step 80 "$PY" $M --num-envs 64 --unroll-substeps
+XLA_FLAGS="--xla_gpu_exhaustive_tiling_search=true${XLA_FLAGS:+ $XLA_FLAGS}" step 100 "$PY" $M --num-envs 64
 # What comes back from the device is at most 8 files of at most 16 MiB: RESULTS.md as it is, this
 # run's JSON in results.tgz, the compiled programs + meta in programs.tgz, and the traces of each
 # profiled config in their own archive. Unpack them all into one folder; then
 # `python -m benchmarks.profile_step --from-trace FOLDER/prof_smm_prof_u16` (or _u1) re-reads one.
 cp benchmarks/RESULTS.md "$OUT/"
-new_json=$(git ls-files --others --exclude-standard benchmarks/results 2>/dev/null)
+new_json=$(find benchmarks/results -name '*.json' -newer "$marker" | sort)
 [ -n "$new_json" ] && tar czf "$OUT/results.tgz" $new_json
 stage=$(mktemp -d)
 for run in /tmp/smm_prof_u16 /tmp/smm_prof_u1; do

@@ -60,6 +60,23 @@ def unroll_substeps(env):
     return env
 
 
+def add_copy_params_option(p) -> None:
+    """``--copy-params``: the A/B of smm_jax.networks.after_all (below)."""
+    p.add_argument("--copy-params", action="store_true",
+                   help="switch smm_jax's gradient join (networks.after_all) off in this process, so XLA "
+                        "copies the parameters before their in-place optimizer steps again: for an A/B")
+
+
+def copy_params(on: bool) -> None:
+    """Benchmark-only A/B: with ``on``, ``after_all`` (every optimizer write after every read of the
+    old parameters, so XLA need not copy them per update) becomes the identity in this process's
+    sac and train modules, i.e. the trainer as it was before it. Call before ``make_train``."""
+    if on:
+        import smm_jax.sac  # noqa: PLC0415
+        import smm_jax.train  # noqa: PLC0415
+        smm_jax.sac.after_all = smm_jax.train.after_all = lambda grads: grads
+
+
 def record(name: str, results: dict, summary: str) -> Path:
     """Writes results/NAME-<date>.json (NAME-<date>-<n>.json for the n-th run of a day, so an
     earlier run is never overwritten) and appends one line to RESULTS.md."""

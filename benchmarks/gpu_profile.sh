@@ -42,9 +42,9 @@ X="-m benchmarks.seed_scaling --seeds 1 64 --set $S train.updates_per_step=1"
 step 75 "$PY" $M
 step 75 "$PY" $M --copy-params
 step 75 "$PY" $M --num-envs 64
-step 75 "$PY" $M --num-envs 128
 step 70 "$PY" $X
 step 70 "$PY" $X --copy-params
+step 75 "$PY" $M --num-envs 128
 step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
 step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
 step 80 "$PY" $M --num-envs 64 --unroll-substeps

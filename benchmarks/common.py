@@ -69,12 +69,15 @@ def add_copy_params_option(p) -> None:
 
 def copy_params(on: bool) -> None:
     """Benchmark-only A/B: with ``on``, ``after_all`` (every optimizer write after every read of the
-    old parameters, so XLA need not copy them per update) becomes the identity in this process's
-    sac and train modules, i.e. the trainer as it was before it. Call before ``make_train``."""
+    old parameters, so XLA need not copy them per update) becomes the identity in every module of
+    this process that calls it, i.e. the trainer as it was before it. Call before ``make_train``."""
     if on:
+        import smm_jax.density.vae  # noqa: PLC0415
+        import smm_jax.icm  # noqa: PLC0415
         import smm_jax.sac  # noqa: PLC0415
         import smm_jax.train  # noqa: PLC0415
-        smm_jax.sac.after_all = smm_jax.train.after_all = lambda grads: grads
+        for m in (smm_jax.sac, smm_jax.train, smm_jax.density.vae, smm_jax.icm):
+            m.after_all = lambda grads: grads
 
 
 def record(name: str, results: dict, summary: str) -> Path:

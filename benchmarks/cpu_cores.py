@@ -131,7 +131,7 @@ def main(argv=None):
            "numpy_dense_all_threads_us": in_child("numpy_dense", {"OPENBLAS_NUM_THREADS": str(cores),
                                                                   "OMP_NUM_THREADS": str(cores)}, a.sizes),
            "overlap_us_per_iter": in_child("overlap", {})}
-    for k in [k for k in res if k.endswith("dense_us") or k.endswith("threads_us") or k.endswith("thread_us")]:
+    for k in [k for k in res if k.endswith("_us")]:
         res[k.replace("_us", "_gflops")] = rate(res[k])
     ov = res["overlap_us_per_iter"]
     res["overlap_both_over_sum"] = ov["both"] / (ov["matmuls"] + ov["elementwise"])

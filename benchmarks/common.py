@@ -67,6 +67,32 @@ def add_copy_params_option(p) -> None:
                         "copies the parameters before their in-place optimizer steps again: for an A/B")
 
 
+def add_shared_q_input_option(p) -> None:
+    """``--shared-q-input``: the A/B of networks.TwinQ's input copied to both heads (below)."""
+    p.add_argument("--shared-q-input", action="store_true",
+                   help="TwinQ's two heads share one input (in_axes=None), as before the input was copied "
+                        "to each head, so the first layer's output is transposed in every Q pass: for an A/B")
+
+
+def shared_q_input(on: bool) -> None:
+    """Benchmark-only A/B: with ``on``, SAC's twin Q shares one input between its heads (the
+    ensemble's ``in_axes=None``), the trainer as it was before TwinQ copied the input to each head;
+    same parameters and values. Call before ``make_train``."""
+    if on:
+        import flax.linen as nn  # noqa: PLC0415
+
+        import smm_jax.networks  # noqa: PLC0415
+        import smm_jax.sac  # noqa: PLC0415
+
+        class SharedInputTwinQ(smm_jax.networks.TwinQ):
+            @nn.compact
+            def __call__(self, s, z, a):
+                ensemble = nn.vmap(smm_jax.networks.MLP, variable_axes={"params": 0},
+                                   split_rngs={"params": True}, in_axes=None, out_axes=0, axis_size=2)
+                return ensemble(self.hidden, 1)(jax.numpy.concatenate([s, z, a], -1))[..., 0]
+        smm_jax.sac.TwinQ = SharedInputTwinQ
+
+
 def copy_params(on: bool) -> None:
     """Benchmark-only A/B: with ``on``, ``after_all`` (every optimizer write after every read of the
     old parameters, so XLA need not copy them per update) becomes the identity in every module of

@@ -67,30 +67,34 @@ def add_copy_params_option(p) -> None:
                         "copies the parameters before their in-place optimizer steps again: for an A/B")
 
 
-def add_shared_q_input_option(p) -> None:
-    """``--shared-q-input``: the A/B of networks.TwinQ's input copied to both heads (below)."""
-    p.add_argument("--shared-q-input", action="store_true",
-                   help="TwinQ's two heads share one input (in_axes=None), as before the input was copied "
-                        "to each head, so the first layer's output is transposed in every Q pass: for an A/B")
+def add_copied_q_input_option(p) -> None:
+    """``--copied-q-input``: the A/B of TwinQ's input copied to each head (below)."""
+    p.add_argument("--copied-q-input", action="store_true",
+                   help="TwinQ's input copied to each of its two heads (in_axes=0) instead of shared "
+                        "(in_axes=None), so no Q pass transposes the first layer's output: for an A/B")
 
 
-def shared_q_input(on: bool) -> None:
-    """Benchmark-only A/B: with ``on``, SAC's twin Q shares one input between its heads (the
-    ensemble's ``in_axes=None``), the trainer as it was before TwinQ copied the input to each head;
-    same parameters and values. Call before ``make_train``."""
+def copied_q_input(on: bool) -> None:
+    """Benchmark-only A/B (not in the package: on 2 CPU cores full SMM ran at 0.93-0.95x with it,
+    SAC mode at 1.02-1.03x, 2026-12-15): with ``on``, SAC's twin Q copies its input to each head
+    instead of sharing it. A shared input makes the first layer's output (batch, head, hidden),
+    transposed to (head, batch, hidden) in each Q pass (5 per update); copied, every layer is one
+    batched matmul with the head axis in front. Same parameters and values. Call before
+    ``make_train``."""
     if on:
         import flax.linen as nn  # noqa: PLC0415
 
         import smm_jax.networks  # noqa: PLC0415
         import smm_jax.sac  # noqa: PLC0415
 
-        class SharedInputTwinQ(smm_jax.networks.TwinQ):
+        class CopiedInputTwinQ(smm_jax.networks.TwinQ):
             @nn.compact
             def __call__(self, s, z, a):
+                x = jax.numpy.concatenate([s, z, a], -1)
                 ensemble = nn.vmap(smm_jax.networks.MLP, variable_axes={"params": 0},
-                                   split_rngs={"params": True}, in_axes=None, out_axes=0, axis_size=2)
-                return ensemble(self.hidden, 1)(jax.numpy.concatenate([s, z, a], -1))[..., 0]
-        smm_jax.sac.TwinQ = SharedInputTwinQ
+                                   split_rngs={"params": True}, in_axes=0, out_axes=0, axis_size=2)
+                return ensemble(self.hidden, 1)(jax.numpy.broadcast_to(x, (2,) + x.shape))[..., 0]
+        smm_jax.sac.TwinQ = CopiedInputTwinQ
 
 
 def copy_params(on: bool) -> None:

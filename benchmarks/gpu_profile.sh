@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The issue-9 GPU profile in one device call of under 10 minutes, from the repo root:
 #   bash benchmarks/gpu_profile.sh OUT_DIR [python]
-# The million-step run and the 1-vs-64-seed scaling each with and without --shared-q-input (the
+# The million-step run and the 1-vs-64-seed scaling each with and without --copied-q-input (the
 # A/B of TwinQ's input copied to each head) and --copy-params (the A/B of networks.after_all:
 # parameters copied before every in-place optimizer step, or not);
 # profile_step at the million-step config (8 seeds, 16 updates per vector step) and at the
@@ -41,10 +41,10 @@ M="-m benchmarks.million_steps --seeds 8 --seconds 20"
 # Most telling first: a step that does not fit the budget is skipped, the archives are still made.
 X="-m benchmarks.seed_scaling --seeds 1 64 --set $S train.updates_per_step=1"
 step 75 "$PY" $M
-step 75 "$PY" $M --shared-q-input
+step 75 "$PY" $M --copied-q-input
 step 75 "$PY" $M --copy-params
 step 70 "$PY" $X
-step 70 "$PY" $X --shared-q-input
+step 70 "$PY" $X --copied-q-input
 step 75 "$PY" $M --num-envs 64
 step 70 "$PY" $X --copy-params
 step 75 "$PY" $M --num-envs 128

@@ -14,8 +14,8 @@ import time
 
 import jax
 
-from benchmarks.common import (add_copy_params_option, add_plain_vmap_option, add_shared_q_input_option, copy_params, record,
-                               seeds_epoch, shared_q_input, unroll_substeps)
+from benchmarks.common import (add_copied_q_input_option, add_copy_params_option, add_plain_vmap_option, copied_q_input,
+                               copy_params, record, seeds_epoch, unroll_substeps)
 from smm_jax import default_config, make_train, override
 from smm_jax.train import make_env
 
@@ -33,10 +33,10 @@ def main(argv=None):
     p.add_argument("--unroll-substeps", action="store_true",
                    help="the env's physics substeps unrolled (benchmarks.common.unroll_substeps), for an A/B")
     add_copy_params_option(p)
-    add_shared_q_input_option(p)
+    add_copied_q_input_option(p)
     args = p.parse_args(argv)
     copy_params(args.copy_params)
-    shared_q_input(args.shared_q_input)
+    copied_q_input(args.copied_q_input)
     n = args.num_envs
     spe = (args.steps_per_epoch // n) * n
     cfg = override(default_config("point_star", "smm"), {
@@ -61,7 +61,7 @@ def main(argv=None):
     steps_per_s = (done - 1) * spe / max(steady, 1e-9)           # per seed
     projected = compile_and_first + (train.num_epochs - 1) * spe / max(steps_per_s, 1e-9)
     res = {"vmap": "plain jax.vmap" if args.plain_vmap else "vmap_epoch",
-           "unroll_substeps": args.unroll_substeps, "copy_params": args.copy_params, "shared_q_input": args.shared_q_input, "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
+           "unroll_substeps": args.unroll_substeps, "copy_params": args.copy_params, "copied_q_input": args.copied_q_input, "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
            "env_steps_per_seed": train.num_epochs * spe, "epochs_run": done, "compile_and_first_epoch_s": compile_and_first,
            "env_steps_per_s_per_seed": steps_per_s, "env_steps_per_s_total": steps_per_s * args.seeds,
            "updates_per_s_total": steps_per_s * args.seeds, "projected_total_s": projected,
@@ -70,7 +70,7 @@ def main(argv=None):
                f"N={n}, {args.hidden}x{args.hidden}, replay {args.capacity:,}{', plain jax.vmap' if args.plain_vmap else ''}"
                f"{', substeps unrolled' if args.unroll_substeps else ''}"
                f"{', params copied per update (after_all off)' if args.copy_params else ''}"
-               f"{', twin Q input shared by its heads' if args.shared_q_input else ''}: {steps_per_s:.0f} env steps/s per seed "
+               f"{', twin Q input copied to each head' if args.copied_q_input else ''}: {steps_per_s:.0f} env steps/s per seed "
                f"({steps_per_s * args.seeds:.0f} total = updates/s total), compile+first epoch "
                f"{compile_and_first:.0f} s, projected {projected:.0f} s for the whole run "
                f"({'ran to the end' if done == train.num_epochs else f'{done} of {train.num_epochs} epochs run'})")

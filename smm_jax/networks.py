@@ -43,14 +43,9 @@ class TwinQ(nn.Module):
 
     @nn.compact
     def __call__(self, s, z, a):
-        x = jnp.concatenate([s, z, a], -1)
-        # The input copied to each head (tiny) rather than shared (in_axes=None): a shared input
-        # makes the first layer's output (batch, head, hidden), transposed to (head, batch,
-        # hidden) in every forward and backward pass; copied, every layer is one batched matmul
-        # with the head axis in front.
         ensemble = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True},
-                           in_axes=0, out_axes=0, axis_size=2)
-        return ensemble(self.hidden, 1)(jnp.broadcast_to(x, (2,) + x.shape))[..., 0]
+                           in_axes=None, out_axes=0, axis_size=2)
+        return ensemble(self.hidden, 1)(jnp.concatenate([s, z, a], -1))[..., 0]
 
 
 def sample_action(mean, log_std, key):

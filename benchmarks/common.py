@@ -1,6 +1,7 @@
 """Shared helpers for the benchmarks: machine description, JSON + RESULTS.md writing, timing."""
 from __future__ import annotations
 
+import contextlib
 import datetime
 import json
 import os
@@ -108,6 +109,26 @@ def copy_params(on: bool) -> None:
         import smm_jax.train  # noqa: PLC0415
         for m in (smm_jax.sac, smm_jax.train, smm_jax.density.vae, smm_jax.icm):
             m.after_all = lambda grads: grads
+
+
+@contextlib.contextmanager
+def switched(copy_params_on: bool = False, copied_q_input_on: bool = False):
+    """The two benchmark-only variants above, applied for the ``with`` block only (trace and compile
+    inside it), so one process can time the trainer with and without them, interleaved."""
+    import smm_jax.density.vae  # noqa: PLC0415
+    import smm_jax.icm  # noqa: PLC0415
+    import smm_jax.sac  # noqa: PLC0415
+    import smm_jax.train  # noqa: PLC0415
+    mods = (smm_jax.sac, smm_jax.train, smm_jax.density.vae, smm_jax.icm)
+    saved = smm_jax.sac.TwinQ, [m.after_all for m in mods]
+    copy_params(copy_params_on)
+    copied_q_input(copied_q_input_on)
+    try:
+        yield
+    finally:
+        smm_jax.sac.TwinQ = saved[0]
+        for m, f in zip(mods, saved[1]):
+            m.after_all = f
 
 
 def record(name: str, results: dict, summary: str) -> Path:

@@ -76,8 +76,9 @@ def add_copied_q_input_option(p) -> None:
 
 
 def copied_q_input(on: bool) -> None:
-    """Benchmark-only A/B (not in the package: on 2 CPU cores full SMM ran at 0.93-0.95x with it,
-    SAC mode at 1.02-1.03x, 2026-12-15): with ``on``, SAC's twin Q copies its input to each head
+    """Benchmark-only A/B (not in the package: on 2 CPU cores full SMM ran at 0.94x / 0.96x with it,
+    best / median epochs, SAC mode at 1.01x / 1.02x; ``python -m benchmarks.ab_variants``,
+    2026-12-15): with ``on``, SAC's twin Q copies its input to each head
     instead of sharing it. A shared input makes the first layer's output (batch, head, hidden),
     transposed to (head, batch, hidden) in each Q pass (5 per update); copied, every layer is one
     batched matmul with the head axis in front. Same parameters and values. Call before

@@ -100,36 +100,28 @@ def copied_q_input(on: bool) -> None:
 
 
 def copy_params(on: bool) -> None:
-    """Benchmark-only A/B: with ``on``, ``after_all`` (every optimizer write after every read of the
-    old parameters, so XLA need not copy them per update) becomes the identity in every module of
-    this process that calls it, i.e. the trainer as it was before it. Call before ``make_train``."""
+    """Benchmark-only A/B: with ``on``, ``networks.after_all`` (every optimizer write after every
+    read of the old parameters, so XLA need not copy them per update) becomes the identity for
+    every optimizer step of this process, i.e. the trainer as it was before it. Call before
+    ``make_train``."""
     if on:
-        import smm_jax.density.vae  # noqa: PLC0415
-        import smm_jax.icm  # noqa: PLC0415
-        import smm_jax.sac  # noqa: PLC0415
-        import smm_jax.train  # noqa: PLC0415
-        for m in (smm_jax.sac, smm_jax.train, smm_jax.density.vae, smm_jax.icm):
-            m.after_all = lambda grads: grads
+        import smm_jax.networks  # noqa: PLC0415
+        smm_jax.networks.after_all = lambda grads: grads
 
 
 @contextlib.contextmanager
 def switched(copy_params_on: bool = False, copied_q_input_on: bool = False):
     """The two benchmark-only variants above, applied for the ``with`` block only (trace and compile
     inside it), so one process can time the trainer with and without them, interleaved."""
-    import smm_jax.density.vae  # noqa: PLC0415
-    import smm_jax.icm  # noqa: PLC0415
+    import smm_jax.networks  # noqa: PLC0415
     import smm_jax.sac  # noqa: PLC0415
-    import smm_jax.train  # noqa: PLC0415
-    mods = (smm_jax.sac, smm_jax.train, smm_jax.density.vae, smm_jax.icm)
-    saved = smm_jax.sac.TwinQ, [m.after_all for m in mods]
+    saved = smm_jax.sac.TwinQ, smm_jax.networks.after_all
     copy_params(copy_params_on)
     copied_q_input(copied_q_input_on)
     try:
         yield
     finally:
-        smm_jax.sac.TwinQ = saved[0]
-        for m, f in zip(mods, saved[1]):
-            m.after_all = f
+        smm_jax.sac.TwinQ, smm_jax.networks.after_all = saved
 
 
 def record(name: str, results: dict, summary: str) -> Path:

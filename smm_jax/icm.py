@@ -16,7 +16,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from smm_jax.networks import MLP, after_all
+from smm_jax import networks
+from smm_jax.networks import MLP
 
 
 class ICMNet(nn.Module):
@@ -69,7 +70,7 @@ def make_icm(obs_size: int, action_size: int, hidden, embed: int, learning_rate,
 
     def update(st: ICMState, s, a, s2):
         (l, (fwd, inv)), g = jax.value_and_grad(loss, has_aux=True)(st.params, s, a, s2)
-        upd, o = opt.update(after_all(g), st.opt, st.params)
+        upd, o = opt.update(networks.after_all(g), st.opt, st.params)
         return ICMState(optax.apply_updates(st.params, upd), o), {"icm_loss": l, "icm_forward_loss": fwd,
                                                                    "icm_inverse_loss": inv}
 

@@ -20,7 +20,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from smm_jax.networks import Policy, TwinQ, after_all, sample_action
+from smm_jax import networks
+from smm_jax.networks import Policy, TwinQ, sample_action
 
 
 @struct.dataclass
@@ -96,7 +97,7 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         # Both gradients from the same parameters (as rlkit's SAC, the released code's base).
         (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.q, st, b, kc)
         (lp, logp), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
-        gq, gp = after_all((gq, gp))   # no parameter copied before its in-place step
+        gq, gp = networks.after_all((gq, gp))   # no parameter copied before its in-place step
         with jax.named_scope("smm.adam"):
             upd, q_opt_state = q_opt.update(gq, st.q_opt, st.q)
             st = st.replace(q=optax.apply_updates(st.q, upd), q_opt=q_opt_state)

@@ -31,10 +31,10 @@ from brax.envs.wrappers.training import EpisodeWrapper
 from flax import struct
 
 from smm_jax import config as config_lib
-from smm_jax import replay
+from smm_jax import networks, replay
 from smm_jax.density import histogram, vae
 from smm_jax.icm import make_icm
-from smm_jax.networks import MLP, after_all
+from smm_jax.networks import MLP
 from smm_jax.rewards import count_bonus, pseudocount_bonus, smm_reward
 from smm_jax.sac import Batch, SACState, make_sac
 
@@ -248,7 +248,7 @@ def make_train(cfg: config_lib.Config, env=None):
             # reuses the loss's forward pass, and the d step and the SAC step then don't depend on
             # each other.
             (ld, logits), g = jax.value_and_grad(disc_loss, has_aux=True)(ts.disc)
-            g = after_all(g)
+            g = networks.after_all(g)
             with jax.named_scope("smm.adam"):
                 upd, disc_opt_state = disc_opt.update(g, ts.disc_opt, ts.disc)
                 disc = optax.apply_updates(ts.disc, upd)

@@ -239,7 +239,7 @@ def test_updates_write_parameters_in_place_without_copies(monkeypatch):
     the old parameters: a compiled scan of SAC updates then copies no weight matrix per update,
     while without the join XLA copies the Q and policy weights before each in-place step. The
     join keeps finite gradients as they are and spreads a non-finite one to every leaf."""
-    import smm_jax.sac
+    import smm_jax.networks
     from smm_jax.networks import after_all
 
     cfg = default_config("point_star")
@@ -248,7 +248,7 @@ def test_updates_write_parameters_in_place_without_copies(monkeypatch):
     sac = make_sac(cfg.sac, 4, 2, 3)
     st = sac.init(jax.random.key(0))
     assert _weight_copies_per_update(sac, st, b) == []
-    monkeypatch.setattr(smm_jax.sac, "after_all", lambda g: g)
+    monkeypatch.setattr(smm_jax.networks, "after_all", lambda g: g)
     assert len(_weight_copies_per_update(make_sac(cfg.sac, 4, 2, 3), st, b)) >= 4
 
     g = {"a": jnp.arange(3.0), "b": -jnp.ones((2, 2))}

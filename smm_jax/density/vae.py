@@ -12,8 +12,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from smm_jax import networks
 from smm_jax.density.histogram import Grid
-from smm_jax.networks import after_all
 
 
 class VAE(nn.Module):
@@ -73,7 +73,7 @@ def make(grid: Grid, num_skills: int, hidden: int, code: int, beta, learning_rat
     def update(st: VAEState, s, z, key):
         x, z1 = _scale(grid, s), jax.nn.one_hot(z, num_skills)
         (l, mse), g = jax.value_and_grad(loss, has_aux=True)(st.params, x, z1, key)
-        upd, o = opt.update(after_all(g), st.opt, st.params)
+        upd, o = opt.update(networks.after_all(g), st.opt, st.params)
         return VAEState(optax.apply_updates(st.params, upd), o), {"vae_loss": l, "vae_mse": mse}
 
     def log_prob(st: VAEState, s, z):

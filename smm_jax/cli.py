@@ -19,7 +19,9 @@ import datetime
 import io
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -179,7 +181,9 @@ def build_config(args):
 
 class Runner:
     """init / epoch for ``seeds``: one seed runs unbatched, N seeds as one vmapped program. States
-    and metrics of a single seed get a leading axis of 1 on the host side only (``per_seed``)."""
+    and metrics of a single seed get a leading axis of 1 on the host side only (``per_seed``).
+    ``epoch`` donates its input state (XLA updates the replay and the rest in place instead of
+    holding two copies), so a state passed to it must not be read afterwards."""
 
     def __init__(self, train, seeds: list[int], devices=None):
         import jax  # noqa: PLC0415
@@ -192,17 +196,17 @@ class Runner:
         if self.n == 1:
             self.keys = jax.random.key(self.seeds[0])
             self.init = jax.jit(train.init)
-            self.epoch = jax.jit(train.epoch)
+            self.epoch = jax.jit(train.epoch, donate_argnums=0)
         elif devices is not None:       # the seed axis sharded over a device mesh
             mesh = parallel.seed_mesh(parallel.resolve_devices(devices))
             parallel.check_seeds(self.n, mesh)
             self.keys = jax.vmap(jax.random.key)(jnp.asarray(self.seeds, jnp.uint32))
             self.init = parallel.sharded(train.init, mesh)
-            self.epoch = parallel.sharded(train.epoch, mesh, batch=vmap_epoch)
+            self.epoch = parallel.sharded(train.epoch, mesh, batch=vmap_epoch, donate=True)
         else:
             self.keys = jax.vmap(jax.random.key)(jnp.asarray(self.seeds, jnp.uint32))
             self.init = jax.jit(jax.vmap(train.init))
-            self.epoch = jax.jit(vmap_epoch(train.epoch))
+            self.epoch = jax.jit(vmap_epoch(train.epoch), donate_argnums=0)
 
     def abstract(self):
         import jax  # noqa: PLC0415
@@ -232,6 +236,31 @@ class Runner:
 def _default_out(cfg) -> Path:
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"{cfg.env.name}-{cfg.method}-{stamp}"
+
+
+class _GracefulStop:
+    """Ctrl-C while training: the first one lets the epoch in flight finish, checkpoints it and
+    stops (``requested``); a second one raises KeyboardInterrupt at once. Outside the main thread
+    (no signals there) it does nothing."""
+
+    def __init__(self, say):
+        self.say, self.requested, self._old = say, False, None
+
+    def _handle(self, signum, frame):
+        self.requested = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        self.say("smm-jax: Ctrl-C: stopping after the epoch in flight and checkpointing it "
+                 "(Ctrl-C again quits without saving it)")
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
 
 
 def _nonfinite_losses(host: dict, seeds: list[int]) -> list[str]:
@@ -326,19 +355,27 @@ def cmd_train(args) -> int:
 
     if ts is None:
         ts = runner.init(runner.keys)
-    done_ts, done_epoch = ts, start_epoch
+    done_epoch = start_epoch
+    stop = _GracefulStop(say)
     bar = progress_lib.make(num_epochs, start_epoch, cfg.train.steps_per_epoch, quiet=args.quiet)
     try:
-        with bar:
+        with bar, stop:
+            # The epoch donates its input state: ``ts`` is only valid until the next epoch is
+            # dispatched, so everything that reads it (the NaN check, the checkpoint) comes first.
             pending = runner.epoch(ts) if start_epoch < stop_at else None
             for epoch in range(start_epoch + 1, stop_at + 1):
                 ts, metrics = pending
-                # Dispatch the next epoch before reading this one's metrics: the host writes while
-                # the device computes.
-                pending = runner.epoch(ts) if epoch < stop_at else None
-                host = runner.per_seed(jax.device_get(metrics))
+                host = runner.per_seed(jax.device_get(metrics))       # waits for the epoch
                 if args.debug_nan_at_epoch == epoch:      # tests: a loss that went NaN
                     host["critic_loss"][0], host["nonfinite"][0] = np.nan, True
+                bad = _nonfinite_losses(host, seeds)
+                stopping = stop.requested and epoch < stop_at    # a later Ctrl-C: next epoch
+                if not bad and (epoch % args.checkpoint_every == 0 or epoch == num_epochs or stopping):
+                    save(epoch, ts)
+                # Dispatch the next epoch before writing this one's metrics: the host writes while
+                # the device computes.
+                pending = None if bad or stopping or epoch == stop_at else runner.epoch(ts)
+                done_epoch = epoch
                 records = []
                 for i, s in enumerate(seeds):
                     rec = {"seed": s, "epoch": epoch}
@@ -347,11 +384,10 @@ def cmd_train(args) -> int:
                 log.append(records)
                 for rec in records:
                     tb.add(rec["seed"], rec)
-                done_ts, done_epoch = ts, epoch
                 bar.update(epoch, int(np.max(host["env_steps"])), _progress_values(host, records))
-                bad = _nonfinite_losses(host, seeds)
+                for _ in range((args.debug_interrupt_at_epoch or []).count(epoch)):   # tests: Ctrl-C
+                    signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
                 if bad:
-                    pending = None
                     where = (f"Last good checkpoint: {last_ckpt} (smm-jax train --resume {run})." if last_ckpt
                              else "No checkpoint was saved before it.")
                     bar.close()
@@ -359,17 +395,18 @@ def cmd_train(args) -> int:
                           f"({'; '.join(bad)}); the run stopped. {where}", file=sys.stderr, flush=True)
                     status, code = "nonfinite", EXIT_NONFINITE
                     break
-                if epoch % args.checkpoint_every == 0 or epoch == num_epochs:
-                    save(epoch, ts)
+                if stopping:
+                    bar.close()
+                    say(f"interrupted: stopped after epoch {epoch} (checkpoint {last_ckpt.name if last_ckpt else 'none'}); "
+                        f"resume with: smm-jax train --resume {run}")
+                    status, code = "interrupted", EXIT_INTERRUPTED
+                    break
         if status == "done" and done_epoch < num_epochs:
             status = "stopped"     # --stop-after-epochs acts like a kill: no extra checkpoint
-    except KeyboardInterrupt:
-        pending = None
+    except KeyboardInterrupt:      # a second Ctrl-C: the state in flight is not saved
         bar.close()
-        say(f"interrupted after epoch {done_epoch}; saving a checkpoint ...")
-        if done_epoch > start_epoch:
-            save(done_epoch, done_ts)
-        say(f"resume with: smm-jax train --resume {run}")
+        say(f"interrupted again: quit without saving epoch {done_epoch + 1}; last good checkpoint: "
+            f"{last_ckpt or 'none'} (smm-jax train --resume {run})")
         status, code = "interrupted", EXIT_INTERRUPTED
     finally:
         tb.close()
@@ -381,7 +418,7 @@ def cmd_train(args) -> int:
         say(f"stopped after epoch {done_epoch} (--stop-after-epochs); resume with: smm-jax train --resume {run}")
     if not args.no_plot and done_epoch > 0:
         try:
-            pictures = make_plots(run, cfg, train.env, train.grid, runner.visits(done_ts), seeds)
+            pictures = make_plots(run, cfg, train.env, train.grid, runner.visits(ts), seeds)
             say("pictures: " + ", ".join(str(p) for p in pictures))
             print(pictures[0])
         except Exception as e:  # noqa: BLE001 (a failed plot must not fail a finished run)
@@ -630,6 +667,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-plot", action="store_true", help="skip heatmap.png / curves.png at the end")
     t.add_argument("--stop-after-epochs", type=int, help=argparse.SUPPRESS)   # tests: a kill after epoch k
     t.add_argument("--debug-nan-at-epoch", type=int, help=argparse.SUPPRESS)  # tests: NaN loss at epoch k
+    t.add_argument("--debug-interrupt-at-epoch", type=int, action="append",   # tests: Ctrl-C after epoch k's
+                   help=argparse.SUPPRESS)                                    # dispatch (repeat: twice)
     t.set_defaults(func=cmd_train)
 
     e = sub.add_parser("eval", help="roll out a trained run's skills and mixtures",

@@ -44,8 +44,9 @@ def check_seeds(num_seeds: int, mesh: Mesh) -> None:
         raise ConfigError(f"--seeds must be a multiple of the {n} devices to shard over; got {num_seeds}")
 
 
-def sharded(fn, mesh: Mesh, batch=jax.vmap):
+def sharded(fn, mesh: Mesh, batch=jax.vmap, donate: bool = False):
     """``jax.jit(batch(fn))`` with inputs and outputs split along the seed axis over ``mesh``
-    (``batch``: ``jax.vmap``, or ``smm_jax.train.vmap_epoch`` for the epoch)."""
+    (``batch``: ``jax.vmap``, or ``smm_jax.train.vmap_epoch`` for the epoch; ``donate``: the
+    input's buffers are reused for the output)."""
     spec = NamedSharding(mesh, P("seed"))
-    return jax.jit(batch(fn), in_shardings=spec, out_shardings=spec)
+    return jax.jit(batch(fn), in_shardings=spec, out_shardings=spec, donate_argnums=0 if donate else ())

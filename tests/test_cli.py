@@ -102,6 +102,49 @@ def test_resume_matches_uninterrupted_run(run, tmp_path, capsys):
     assert (out / "metrics.jsonl").read_text() == (run / "metrics.jsonl").read_text()
 
 
+def test_ctrl_c_checkpoints_the_epoch_in_flight_and_resumes(run, tmp_path, capsys):
+    out = tmp_path / "ctrl_c"
+    # Ctrl-C while epoch 3 runs (epoch 2's state is already donated to it): epoch 3 finishes, is
+    # logged and checkpointed, and the run stops; resuming from it reproduces the whole run.
+    rc = cli.main(["train", *TINY, "--out", str(out), "--debug-interrupt-at-epoch", "2", "--no-plot"])
+    err = capsys.readouterr().err
+    assert rc == cli.EXIT_INTERRUPTED
+    assert "stopped after epoch 3 (checkpoint epoch_000003)" in err and f"--resume {out}" in err
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["epoch_000002", "epoch_000003"]
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "interrupted" and info["epochs_done"] == 3
+    assert len(read_metrics(out / "metrics.jsonl")) == 3
+    assert cli.main(["train", "--resume", str(out), "--quiet", "--no-plot"]) == 0
+    assert "from epoch_000003" in capsys.readouterr().err
+    assert (out / "metrics.jsonl").read_text() == (run / "metrics.jsonl").read_text()
+
+
+def test_second_ctrl_c_quits_without_saving(tmp_path, capsys):
+    out = tmp_path / "ctrl_c2"
+    rc = cli.main(["train", *TINY, "--out", str(out), "--no-plot",
+                   "--debug-interrupt-at-epoch", "3", "--debug-interrupt-at-epoch", "3"])
+    err = capsys.readouterr().err
+    assert rc == cli.EXIT_INTERRUPTED
+    assert "quit without saving epoch 4" in err and str(out / "checkpoints" / "epoch_000002") in err
+    assert [p.name for p in (out / "checkpoints").iterdir()] == ["epoch_000002"]
+    assert json.loads((out / "run.json").read_text())["status"] == "interrupted"
+    assert len(read_metrics(out / "metrics.jsonl")) == 3
+
+
+def test_epoch_donates_its_input_state():
+    import jax
+
+    from smm_jax.train import make_train
+
+    for seeds in ([0], [0, 1]):
+        runner = cli.Runner(make_train(_tiny_config({"train.total_env_steps": 2560, "train.steps_per_epoch": 512,
+                                                     "train.learning_starts": 512})), seeds)
+        ts = runner.init(runner.keys)
+        new, _ = runner.epoch(ts)
+        assert all(x.is_deleted() for x in jax.tree.leaves(ts.buffer)), seeds   # reused, not copied
+        assert not any(x.is_deleted() for x in jax.tree.leaves(new))
+
+
 def test_resume_skips_an_unreadable_checkpoint(run, tmp_path, capsys):
     out = tmp_path / "copy"
     shutil.copytree(run, out)

@@ -38,16 +38,17 @@ step() {   # step LIMIT_SECONDS ARGS...
 }
 S="train.num_envs=16 train.steps_per_epoch=1024"
 M="-m benchmarks.million_steps --seeds 8 --seconds 20"
-# Most telling first: a step that does not fit the budget is skipped, the archives are still made.
+# Most telling first (the targets, then the A/Bs): a step that does not fit the budget is skipped,
+# the archives are still made.
 X="-m benchmarks.seed_scaling --seeds 1 64 --set $S train.updates_per_step=1"
+step 75 "$PY" $M --num-envs 64    # the million-step target's best config (estimated ~290 s)
 step 75 "$PY" $M
+step 70 "$PY" $X
 step 75 "$PY" $M --copied-q-input
 step 75 "$PY" $M --copy-params
-step 70 "$PY" $X
 step 70 "$PY" $X --copied-q-input
-step 75 "$PY" $M --num-envs 64
-step 70 "$PY" $X --copy-params
 step 75 "$PY" $M --num-envs 128
+step 70 "$PY" $X --copy-params
 step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
 step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
 step 80 "$PY" $M --num-envs 64 --unroll-substeps

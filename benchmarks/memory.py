@@ -1,12 +1,15 @@
 """Memory of the trainer: the TrainState pytree (per field) and the replay buffer's bytes per
 transition, for the default point_star config and a 1M-env-step run, for 1 seed and 64 vmapped.
 
-Sizes come from jax.eval_shape (nothing allocated), so they hold on any device. With --run (use
-on GPU), each config is also initialised and run for --epochs epochs and the device's
-``memory_stats()`` peak_bytes_in_use is reported (CPU has no memory_stats: reported as null).
+Sizes come from jax.eval_shape (nothing allocated), so they hold on any device. With --run, each
+config is also initialised and run for --epochs epochs in a fresh process, with the epoch donating
+its input state as the CLI does, and the device's ``memory_stats()`` peak_bytes_in_use is reported
+(GPU; CPU has no memory_stats: null) next to the process's peak resident memory (ru_maxrss: on a
+CPU that holds the states, plus the runtime and the compiler's own peak). ``--no-donate`` also
+runs every config without donation (the epoch copies its input state, so two states are live).
 
-    python -m benchmarks.memory                 # CPU: sizes only
-    python -m benchmarks.memory --run           # GPU: plus measured peak device memory
+    python -m benchmarks.memory                 # sizes only
+    python -m benchmarks.memory --run --no-donate --seeds 1 8   # plus measured peaks, donated or not
 """
 from __future__ import annotations
 
@@ -45,30 +48,30 @@ def sizes(train, seeds: int):
             "buffer_share": fields["buffer"] / nbytes(shape)}
 
 
-def measured(label: str, seeds: int, epochs: int):
-    """Peak device bytes of one config, in a fresh process (memory_stats' peak never goes down)."""
+def measured(label: str, seeds: int, epochs: int, donate: bool = True) -> dict:
+    """Peak device and resident bytes of one config, in a fresh process (both peaks never go down)."""
     import json
     import subprocess
     out = subprocess.run([sys.executable, "-m", "benchmarks.memory", "--measure", label, str(seeds),
-                          "--epochs", str(epochs)], capture_output=True, text=True,
-                         cwd=Path(__file__).resolve().parent.parent)
+                          "--epochs", str(epochs)] + ([] if donate else ["--no-donate"]),
+                         capture_output=True, text=True, cwd=Path(__file__).resolve().parent.parent)
     lines = [x for x in out.stdout.splitlines() if x.startswith("{")]
     if out.returncode or not lines:
         print(out.stderr[-2000:], file=sys.stderr)
-        return None
-    return json.loads(lines[-1])["peak_device_bytes"]
+        return {"peak_device_bytes": None, "peak_rss_bytes": None}
+    return json.loads(lines[-1])
 
 
-def measure_here(train, seeds: int, epochs: int):
+def measure_here(train, seeds: int, epochs: int, donate: bool) -> dict:
+    import resource
     keys = jax.random.split(jax.random.key(0), seeds)
     ts = jax.jit(jax.vmap(train.init))(keys)
-    epoch = jax.jit(vmap_epoch(train.epoch), donate_argnums=0)
+    epoch = jax.jit(vmap_epoch(train.epoch), donate_argnums=0 if donate else ())
     for _ in range(epochs):
         ts, m = epoch(ts)
-    jax.block_until_ready(m)
-    out = peak_bytes()
-    del ts, m
-    return out
+    jax.block_until_ready((ts, m))
+    return {"peak_device_bytes": peak_bytes(),   # Linux: ru_maxrss in KiB
+            "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
 
 
 def main(argv=None):
@@ -76,6 +79,8 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 64])
     p.add_argument("--run", action="store_true", help="also run and read memory_stats() peak (GPU)")
     p.add_argument("--epochs", type=int, default=2)
+    p.add_argument("--no-donate", action="store_true",
+                   help="with --run: also run each config without donating the epoch's input (child: only that)")
     p.add_argument("--measure", nargs=2, metavar=("CONFIG", "SEEDS"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     base = default_config("point_star", "smm")
@@ -85,7 +90,7 @@ def main(argv=None):
         import json
         cfg = configs[a.measure[0]]
         cfg = override(cfg, {"train.learning_starts": cfg.train.batch_size})
-        print(json.dumps({"peak_device_bytes": measure_here(make_train(cfg), int(a.measure[1]), a.epochs)}))
+        print(json.dumps(measure_here(make_train(cfg), int(a.measure[1]), a.epochs, donate=not a.no_donate)))
         return None
     res, parts = {"device": str(jax.devices()[0])}, []
     for label, cfg in configs.items():
@@ -94,10 +99,17 @@ def main(argv=None):
                       "hidden": list(cfg.sac.hidden), "num_skills": cfg.smm.num_skills, "runs": []}
         for s in a.seeds:
             r = sizes(train, s)
+            peak = ""
             if a.run:
-                r["peak_device_bytes"] = measured(label, s, a.epochs)
+                r.update(measured(label, s, a.epochs))
+                if a.no_donate:
+                    r["not_donated"] = measured(label, s, a.epochs, donate=False)
+                for name, key in (("device", "peak_device_bytes"), ("RSS", "peak_rss_bytes")):
+                    if r.get(key):
+                        peak += f", peak {name} {r[key] / 2**20:.0f} MiB"
+                        if r.get("not_donated", {}).get(key):
+                            peak += f" ({r['not_donated'][key] / 2**20:.0f} not donated)"
             res[label]["runs"].append(r)
-            peak = f", peak {r['peak_device_bytes'] / 2**20:.0f} MiB" if r.get("peak_device_bytes") else ""
             line = (f"{label} S={s}: TrainState {r['train_state_bytes'] / 2**20:.1f} MiB "
                     f"(buffer {100 * r['buffer_share']:.0f}%, {r['buffer_bytes_per_transition']} B/transition x "
                     f"{r['buffer_capacity']}){peak}")

@@ -8,9 +8,8 @@
 # seed-scaling config (1 and 64 seeds, 1 update per vector step), for per-scope tables; the
 # million-step run at N = 16, 64 and 128 envs (1 update per env step throughout: U = N per vector
 # step, so the env step's fixed cost is shared by N updates), at N = 64 with the physics substeps
-# unrolled (benchmarks.common.unroll_substeps) and with XLA's exhaustive GEMM tiling search. The
-# most telling run first; a run that does not fit GPU_PROFILE_BUDGET_S (seconds, default 560) is
-# skipped, so a call on a short device budget still brings its archives back.
+# unrolled (benchmarks.common.unroll_substeps). The targets first; a run that does not fit
+# GPU_PROFILE_BUDGET_S (seconds, default 560) is skipped, so a call on a short device budget still brings its archives back.
 # Leaves in OUT_DIR only what a later CPU session needs, in 5 files (below).
 # A step that fails or times out is reported and the next one still runs; exit 1 if any failed.
 set -u
@@ -52,7 +51,8 @@ step 70 "$PY" $X --copy-params
 step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
 step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
 step 80 "$PY" $M --num-envs 64 --unroll-substeps
-XLA_FLAGS="--xla_gpu_exhaustive_tiling_search=true${XLA_FLAGS:+ $XLA_FLAGS}" step 100 "$PY" $M --num-envs 64
+# (XLA's exhaustive GEMM tiling search is not run: at N = 128 its autotuning did not finish
+# compiling within 110 s, session 12.)
 # What comes back from the device is at most 8 files of at most 16 MiB: RESULTS.md as it is, this
 # run's JSON in results.tgz, the compiled programs + meta in programs.tgz, and the traces of each
 # profiled config in their own archive. Unpack them all into one folder; then

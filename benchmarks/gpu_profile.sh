@@ -9,7 +9,8 @@
 # million-step run at N = 16, 64 and 128 envs (1 update per env step throughout: U = N per vector
 # step, so the env step's fixed cost is shared by N updates), at N = 64 with the physics substeps
 # unrolled (benchmarks.common.unroll_substeps). The targets first; a run that does not fit
-# GPU_PROFILE_BUDGET_S (seconds, default 560) is skipped, so a call on a short device budget still brings its archives back.
+# GPU_PROFILE_BUDGET_S (seconds, default 560) is skipped, so a call on a short device budget
+# still brings its archives back.
 # Leaves in OUT_DIR only what a later CPU session needs, in 5 files (below).
 # A step that fails or times out is reported and the next one still runs; exit 1 if any failed.
 set -u

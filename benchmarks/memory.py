@@ -70,14 +70,14 @@ def measure_here(train, seeds: int, epochs: int, donate: bool) -> dict:
     for _ in range(epochs):
         ts, m = epoch(ts)
     jax.block_until_ready((ts, m))
-    return {"peak_device_bytes": peak_bytes(),   # Linux: ru_maxrss in KiB
-            "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+    rss_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss     # KiB on Linux
+    return {"peak_device_bytes": peak_bytes(), "peak_rss_bytes": rss_kib * 1024}
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 64])
-    p.add_argument("--run", action="store_true", help="also run and read memory_stats() peak (GPU)")
+    p.add_argument("--run", action="store_true", help="also run each config and read its peaks (GPU memory_stats, resident memory)")
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--no-donate", action="store_true",
                    help="with --run: also run each config without donating the epoch's input (child: only that)")

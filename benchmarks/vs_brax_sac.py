@@ -16,7 +16,12 @@ Envs: ``point_star`` (this repo) and brax's ``ant`` (backend mjx) as neutral gro
 built with exclude_current_positions_from_observation=False (obs[0:2] = torso xy, 29 dims) for both
 trainers, so the SMM histogram can bin xy; smm-jax sees it through ``BraxAntAdapter`` below.
 
+``--rounds R`` repeats the three runs R times, every other round in reverse order, and reports the
+median of the rounds' ratios (each against its own round's brax run): this VM drifts by ~10% over
+minutes, so one round's order shows up in its ratios.
+
     python -m benchmarks.vs_brax_sac --env point_star
+    python -m benchmarks.vs_brax_sac --env point_star --epochs 4 --rounds 3
     python -m benchmarks.vs_brax_sac --env ant --steps-per-epoch 8192
 """
 from __future__ import annotations
@@ -30,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 from brax import envs as brax_envs  # noqa: E402
 from brax.envs.base import Wrapper  # noqa: E402
 
@@ -146,31 +152,44 @@ def main(argv=None):
     p.add_argument("--epochs", type=int, default=2, help="timed epochs after the first")
     p.add_argument("--learning-starts", type=int, default=1024)
     p.add_argument("--only", nargs="+", default=["brax_sac", "smm_jax_sac", "smm_jax_smm_k4"])
+    p.add_argument("--rounds", type=int, default=1,
+                   help="repeat the runs, every other round in reverse order; each round's ratios use that "
+                        "round's brax run (the VM drifts over minutes), and the median ratio is reported")
     a = p.parse_args(argv)
     raw, adapted, ep_len = build_env(a.env)
     res = {"env": a.env, "num_envs": a.num_envs, "batch_size": a.batch_size, "hidden": [a.hidden, a.hidden],
            "updates_per_vector_step": a.updates_per_step, "steps_per_epoch": a.steps_per_epoch,
-           "timed_epochs": a.epochs}
-    for label in a.only:
-        if label == "brax_sac":
-            r = run_brax(raw, ep_len, a)
-        elif label == "smm_jax_sac":
-            r = run_smm(adapted, "sac", 1, a)
-        elif label == "smm_jax_smm_k4":
-            r = run_smm(adapted, "smm", 4, a)
-        else:
-            raise SystemExit(f"--only: unknown {label!r}")
-        res[label] = r
-        print(f"{label:16s} {r['env_steps_per_s']:8.0f} env steps/s {r['updates_per_s']:7.0f} upd/s "
-              f"setup {r['setup_s']:.1f} s", flush=True)
-    if "brax_sac" in res:
+           "timed_epochs": a.epochs, "rounds": a.rounds}
+    runs = {"brax_sac": lambda: run_brax(raw, ep_len, a), "smm_jax_sac": lambda: run_smm(adapted, "sac", 1, a),
+            "smm_jax_smm_k4": lambda: run_smm(adapted, "smm", 4, a)}
+    unknown = [x for x in a.only if x not in runs]
+    if unknown:
+        raise SystemExit(f"--only: unknown {unknown[0]!r} (allowed: {', '.join(runs)})")
+    each = []   # one dict per round
+    for i in range(a.rounds):
+        rd = {}
+        for label in (a.only if i % 2 == 0 else a.only[::-1]):
+            r = rd[label] = runs[label]()
+            print(f"round {i}: {label:16s} {r['env_steps_per_s']:8.0f} env steps/s {r['updates_per_s']:7.0f} upd/s "
+                  f"setup {r['setup_s']:.1f} s", flush=True)
         for label in ("smm_jax_sac", "smm_jax_smm_k4"):
-            if label in res:
-                res[label]["vs_brax_sac"] = res[label]["env_steps_per_s"] / res["brax_sac"]["env_steps_per_s"]
+            if label in rd and "brax_sac" in rd:
+                rd[label]["vs_brax_sac"] = rd[label]["env_steps_per_s"] / rd["brax_sac"]["env_steps_per_s"]
+        each.append(rd)
+    for label in a.only:   # one round: that round's result; more: medians, and every round's result
+        res[label] = dict(each[0][label])
+        if a.rounds > 1:
+            res[label]["each_round"] = [rd[label] for rd in each]
+            for key in ("env_steps_per_s", "updates_per_s", "vs_brax_sac"):
+                if key in each[0][label]:
+                    res[label][key] = float(np.median([rd[label][key] for rd in each]))
     parts = []
     for label in a.only:
         r = res[label]
         ratio = f" = {r['vs_brax_sac']:.2f}x brax" if "vs_brax_sac" in r else ""
+        if "vs_brax_sac" in r and a.rounds > 1:
+            per_round = ", ".join(f"{x['vs_brax_sac']:.2f}" for x in r["each_round"])
+            ratio += f" (median; rounds {per_round})"
         parts.append(f"{label} {r['env_steps_per_s']:.0f} steps/s{ratio}, {r['updates_per_s']:.0f} upd/s, "
                      f"setup {r['setup_s']:.0f} s")
     summary = (f"{a.env} N={a.num_envs} B={a.batch_size} {a.hidden}x{a.hidden} {a.updates_per_step} upd per "

@@ -129,7 +129,11 @@ def main(argv=None):
     dp = disc_net.init(jax.random.key(5), s_b[:, axes])
     us["disc_update"] = per_call(disc_body, (dp, disc_opt.init(dp)), a.iters, a.repeats)
 
-    batch = Batch(s_b, jax.nn.one_hot(z_b, K), jnp.zeros((B, act_size)), jnp.zeros(B), s_b, jnp.zeros(B))
+    # s2, a and r distinct from s and from zeros: with s2 = s, XLA merges the policy's forward passes
+    # on s and s2 (the critic's target and the actor's loss) and the piece does less than an update.
+    kb = jax.random.split(jax.random.key(6), 3)
+    batch = Batch(s_b, jax.nn.one_hot(z_b, K), jax.random.uniform(kb[0], (B, act_size), minval=-1, maxval=1),
+                  jax.random.normal(kb[1], (B,)), s_b + 0.1 * jax.random.normal(kb[2], (B, obs_size)), jnp.zeros(B))
     def sac_body(st, k):
         return sac.update(st, batch, k)[0]
     us["sac_update"] = per_call(sac_body, ts.sac, a.iters, a.repeats)

@@ -25,7 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import jax  # noqa: E402
 
 from benchmarks.common import record, switched  # noqa: E402
-from smm_jax import default_config, make_train, override  # noqa: E402
+from benchmarks.vs_brax_sac import smm_config  # noqa: E402
+from smm_jax import make_train  # noqa: E402
 
 VARIANTS = {"base": {}, "copy_params": {"copy_params_on": True}, "copied_q_input": {"copied_q_input_on": True},
             "both": {"copy_params_on": True, "copied_q_input_on": True}}
@@ -47,12 +48,8 @@ def main(argv=None):
     progs = {}
     for v in a.variants:
         for m in a.methods:
-            cfg = override(default_config("point_star", m), {
-                "smm.num_skills": METHODS[m], "density.kind": "histogram", "train.num_envs": a.num_envs,
-                "train.updates_per_step": a.updates_per_step, "train.batch_size": 128,
-                "sac.hidden": (a.hidden, a.hidden), "smm.disc_hidden": (a.hidden, a.hidden),
-                "train.steps_per_epoch": a.steps_per_epoch, "train.learning_starts": 1024,
-                "train.total_env_steps": (a.rounds + 1) * a.steps_per_epoch})
+            cfg = smm_config(m, METHODS[m], argparse.Namespace(**vars(a), batch_size=128, learning_starts=1024,
+                                                               epochs=a.rounds))
             with switched(**VARIANTS[v]):
                 train = make_train(cfg)
                 ts = jax.block_until_ready(jax.jit(train.init)(jax.random.key(0)))

@@ -112,16 +112,22 @@ def run_brax(env, episode_length, a):
             "first_report_s": stamps[0][0] - t0, "eval_s": eval_s, "total_s": total}
 
 
-def run_smm(env, method, k, a):
-    t0 = time.perf_counter()
-    cfg = override(default_config("point_star", method), {
+def smm_config(method: str, k: int, a):
+    """smm-jax's side of the comparison (also ab_variants'): point_star's config for ``method`` with K
+    skills, histogram q, a.hidden x a.hidden nets (d too), a.num_envs, a.batch_size,
+    a.updates_per_step, a.learning_starts, and a.epochs + 1 epochs of a.steps_per_epoch."""
+    return override(default_config("point_star", method), {
         "smm.num_skills": k, "density.kind": "histogram",
         "train.num_envs": a.num_envs, "train.updates_per_step": a.updates_per_step,
         "train.batch_size": a.batch_size, "sac.hidden": (a.hidden, a.hidden),
         "smm.disc_hidden": (a.hidden, a.hidden), "train.steps_per_epoch": a.steps_per_epoch,
         "train.learning_starts": a.learning_starts,
         "train.total_env_steps": (a.epochs + 1) * a.steps_per_epoch})
-    train = make_train(cfg, env)
+
+
+def run_smm(env, method, k, a):
+    t0 = time.perf_counter()
+    train = make_train(smm_config(method, k, a), env)
     t_make = time.perf_counter()
     ts = jax.block_until_ready(jax.jit(train.init)(jax.random.key(0)))
     t_init = time.perf_counter()

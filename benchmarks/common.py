@@ -109,6 +109,46 @@ def copy_params(on: bool) -> None:
         smm_jax.networks.after_all = lambda grads: grads
 
 
+def add_flat_opt_option(p) -> None:
+    """``--flat-opt``: the A/B of flat optimizer vectors (below)."""
+    p.add_argument("--flat-opt", action="store_true",
+                   help="every Adam of the trainer wrapped in optax.flatten (one update of one flat vector "
+                        "per optimizer instead of one per parameter leaf): for an A/B")
+
+
+def flat_opt(on: bool) -> None:
+    """Benchmark-only A/B (on 2 CPU cores SAC mode ran at 0.89x with it, session 10): with ``on``,
+    every ``optax.adam`` the trainer builds in this process is ``optax.flatten(optax.adam(...))``:
+    the gradients concatenated into one vector, one Adam step on it, the update split back. On a
+    GPU that is fewer, larger optimizer kernels. Call before ``make_train``."""
+    if on:
+        import optax  # noqa: PLC0415
+        adam = optax.adam
+        optax.adam = lambda *a, **k: optax.flatten(adam(*a, **k))
+
+
+def add_one_hot_log_d_option(p) -> None:
+    """``--one-hot-log-d``: the A/B of log d(z|s) through a one-hot product (below)."""
+    p.add_argument("--one-hot-log-d", action="store_true",
+                   help="log d(z|s) as sum(one_hot(z) * log_softmax(logits)) instead of take_along_axis "
+                        "(no scatter in d's backward pass): for an A/B")
+
+
+def one_hot_log_d(on: bool) -> None:
+    """Benchmark-only A/B: with ``on``, ``smm_jax.train.log_d_of`` picks log d(z|s) by a one-hot
+    product, whose gradient is elementwise, instead of ``take_along_axis``, whose gradient is a
+    scatter-add into zeros (two kernels on a GPU). On 2 CPU cores: 668 vs 672 us per d update
+    (session 12, by hand). Same values up to rounding. Call before ``make_train``."""
+    if on:
+        import jax.numpy as jnp  # noqa: PLC0415
+
+        import smm_jax.train  # noqa: PLC0415
+
+        def log_d_of(logits, z):
+            return jnp.sum(jax.nn.one_hot(z, logits.shape[-1]) * jax.nn.log_softmax(logits), -1)
+        smm_jax.train.log_d_of = log_d_of
+
+
 @contextlib.contextmanager
 def switched(copy_params_on: bool = False, copied_q_input_on: bool = False):
     """The two benchmark-only variants above, applied for the ``with`` block only (trace and compile

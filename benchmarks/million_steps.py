@@ -14,8 +14,9 @@ import time
 
 import jax
 
-from benchmarks.common import (add_copied_q_input_option, add_copy_params_option, add_plain_vmap_option, copied_q_input,
-                               copy_params, record, seeds_epoch, unroll_substeps)
+from benchmarks.common import (add_copied_q_input_option, add_copy_params_option, add_flat_opt_option,
+                               add_one_hot_log_d_option, add_plain_vmap_option, copied_q_input,
+                               copy_params, flat_opt, one_hot_log_d, record, seeds_epoch, unroll_substeps)
 from smm_jax import default_config, make_train, override
 from smm_jax.train import make_env
 
@@ -34,9 +35,13 @@ def main(argv=None):
                    help="the env's physics substeps unrolled (benchmarks.common.unroll_substeps), for an A/B")
     add_copy_params_option(p)
     add_copied_q_input_option(p)
+    add_flat_opt_option(p)
+    add_one_hot_log_d_option(p)
     args = p.parse_args(argv)
     copy_params(args.copy_params)
     copied_q_input(args.copied_q_input)
+    flat_opt(args.flat_opt)
+    one_hot_log_d(args.one_hot_log_d)
     n = args.num_envs
     spe = (args.steps_per_epoch // n) * n
     cfg = override(default_config("point_star", "smm"), {
@@ -47,11 +52,17 @@ def main(argv=None):
     train = make_train(cfg, unroll_substeps(make_env(cfg)) if args.unroll_substeps else None)
     keys = jax.random.split(jax.random.key(0), args.seeds)
     t0 = time.perf_counter()
-    ts = jax.jit(jax.vmap(train.init))(keys)
-    epoch = jax.jit(seeds_epoch(train, args.plain_vmap))
+    ts = jax.block_until_ready(jax.jit(jax.vmap(train.init))(keys))
+    t_init = time.perf_counter()
+    lowered = jax.jit(seeds_epoch(train, args.plain_vmap)).lower(ts)
+    t_lower = time.perf_counter()
+    epoch = lowered.compile()
+    t_compile = time.perf_counter()
     ts, m = epoch(ts)
     jax.block_until_ready(m)
     compile_and_first = time.perf_counter() - t0
+    split = {"init_s": t_init - t0, "lower_s": t_lower - t_init, "compile_s": t_compile - t_lower,
+             "first_epoch_s": t0 + compile_and_first - t_compile}
     done, t1 = 1, time.perf_counter()
     while done < train.num_epochs and time.perf_counter() - t1 < args.seconds:
         ts, m = epoch(ts)
@@ -61,7 +72,8 @@ def main(argv=None):
     steps_per_s = (done - 1) * spe / max(steady, 1e-9)           # per seed
     projected = compile_and_first + (train.num_epochs - 1) * spe / max(steps_per_s, 1e-9)
     res = {"vmap": "plain jax.vmap" if args.plain_vmap else "vmap_epoch",
-           "unroll_substeps": args.unroll_substeps, "copy_params": args.copy_params, "copied_q_input": args.copied_q_input, "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
+           "unroll_substeps": args.unroll_substeps, "copy_params": args.copy_params, "copied_q_input": args.copied_q_input,
+           "flat_opt": args.flat_opt, "one_hot_log_d": args.one_hot_log_d, **split, "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
            "env_steps_per_seed": train.num_epochs * spe, "epochs_run": done, "compile_and_first_epoch_s": compile_and_first,
            "env_steps_per_s_per_seed": steps_per_s, "env_steps_per_s_total": steps_per_s * args.seeds,
            "updates_per_s_total": steps_per_s * args.seeds, "projected_total_s": projected,
@@ -70,9 +82,12 @@ def main(argv=None):
                f"N={n}, {args.hidden}x{args.hidden}, replay {args.capacity:,}{', plain jax.vmap' if args.plain_vmap else ''}"
                f"{', substeps unrolled' if args.unroll_substeps else ''}"
                f"{', params copied per update (after_all off)' if args.copy_params else ''}"
-               f"{', twin Q input copied to each head' if args.copied_q_input else ''}: {steps_per_s:.0f} env steps/s per seed "
+               f"{', twin Q input copied to each head' if args.copied_q_input else ''}"
+               f"{', flat Adam vectors (optax.flatten)' if args.flat_opt else ''}"
+               f"{', log d by one-hot' if args.one_hot_log_d else ''}: {steps_per_s:.0f} env steps/s per seed "
                f"({steps_per_s * args.seeds:.0f} total = updates/s total), compile+first epoch "
-               f"{compile_and_first:.0f} s, projected {projected:.0f} s for the whole run "
+               f"{compile_and_first:.0f} s (init {split['init_s']:.1f}, lower {split['lower_s']:.1f}, compile "
+               f"{split['compile_s']:.1f}, first epoch {split['first_epoch_s']:.1f}), projected {projected:.0f} s for the whole run "
                f"({'ran to the end' if done == train.num_epochs else f'{done} of {train.num_epochs} epochs run'})")
     print(summary)
     record("million_steps", res, summary)

@@ -93,6 +93,11 @@ def _raw_key(key):
     return jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
 
 
+def log_d_of(logits, z):
+    """log d(z|s) from d's logits, for integer skills z."""
+    return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
+
+
 def make_train(cfg: config_lib.Config, env=None):
     """Builds the pure ``train(key)`` for ``cfg`` on ``env`` (default: the env cfg names)."""
     if all(config_lib._concrete(x) for x in jax.tree.leaves(cfg)):
@@ -202,9 +207,6 @@ def make_train(cfg: config_lib.Config, env=None):
         """env_step's metrics at zero (what the epoch's sums start from)."""
         return {"return_sum": jnp.zeros(()), "episodes": jnp.zeros(()), "obs_sum": jnp.zeros(obs_size),
                 "goal_hits": jnp.zeros(num_goals), "r_env": jnp.zeros(())}
-
-    def log_d_of(logits, z):
-        return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
 
     @jax.named_scope("smm.update")
     def update(ts: TrainState, key):

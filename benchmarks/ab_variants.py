@@ -3,12 +3,13 @@ is compiled once, then their epochs are timed round by round in a shuffled order
 shared machine (10% over minutes on the 2-core VM) falls on all of them alike. Separate processes
 run one after the other read that drift as a difference.
 
-Variants (``benchmarks.common``): ``base`` (the package as it is), ``copy_params`` (networks.after_all
-off: parameters copied before their in-place optimizer steps), ``copied_q_input`` (TwinQ's input
-copied to each head instead of shared), ``both``. Methods: ``sac`` (K=1) and ``smm`` (K=4, histogram
-q, d). Settings as vs_brax_sac (point_star, N=16, batch 128, 256x256, 1 update per vector step).
+Variants: ``base`` (the package as it is) and the names of ``benchmarks.common.VARIANTS``
+(``copy_params``, ``copied_q_input``, ``flat_opt``, ``one_hot_log_d``, ``per_leaf_metrics``), or
+several joined by ``+`` (``copy_params+copied_q_input``). Methods: ``sac`` (K=1) and ``smm`` (K=4,
+histogram q, d). Settings as vs_brax_sac (point_star, N=16, batch 128, 256x256, 1 update per
+vector step).
 
-    python -m benchmarks.ab_variants                                 # all four variants, both methods
+    python -m benchmarks.ab_variants                                 # base and every variant, both methods
     python -m benchmarks.ab_variants --variants base copied_q_input --methods smm --rounds 12
 """
 from __future__ import annotations
@@ -24,18 +25,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
 
-from benchmarks.common import record, switched  # noqa: E402
+from benchmarks.common import VARIANTS, record, switched  # noqa: E402
 from benchmarks.vs_brax_sac import smm_config  # noqa: E402
 from smm_jax import make_train  # noqa: E402
 
-VARIANTS = {"base": {}, "copy_params": {"copy_params_on": True}, "copied_q_input": {"copied_q_input_on": True},
-            "both": {"copy_params_on": True, "copied_q_input_on": True}}
 METHODS = {"sac": 1, "smm": 4}
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--variants", nargs="+", default=["base", *VARIANTS], metavar="NAME[+NAME]",
+                   help=f"base, or any of {', '.join(VARIANTS)}, or several joined by +")
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     p.add_argument("--rounds", type=int, default=8, help="timed epochs of each variant x method")
     p.add_argument("--num-envs", type=int, default=16)
@@ -45,12 +45,16 @@ def main(argv=None):
     a = p.parse_args(argv)
     if "base" not in a.variants:
         p.error("--variants must include base (the ratios are against it)")
+    for v in a.variants:
+        bad = [n for n in v.split("+") if n not in VARIANTS and v != "base"]
+        if bad:
+            p.error(f"--variants: unknown {', '.join(bad)}; allowed: base, {', '.join(VARIANTS)} (or joined by +)")
     progs = {}
     for v in a.variants:
         for m in a.methods:
             cfg = smm_config(m, METHODS[m], argparse.Namespace(**vars(a), batch_size=128, learning_starts=1024,
                                                                epochs=a.rounds))
-            with switched(**VARIANTS[v]):
+            with switched(*([] if v == "base" else v.split("+"))):
                 train = make_train(cfg)
                 ts = jax.block_until_ready(jax.jit(train.init)(jax.random.key(0)))
                 epoch = jax.jit(train.epoch).lower(ts).compile()

@@ -61,107 +61,131 @@ def unroll_substeps(env):
     return env
 
 
-def add_copy_params_option(p) -> None:
-    """``--copy-params``: the A/B of smm_jax.networks.after_all (below)."""
-    p.add_argument("--copy-params", action="store_true",
-                   help="switch smm_jax's gradient join (networks.after_all) off in this process, so XLA "
-                        "copies the parameters before their in-place optimizer steps again: for an A/B")
+# --- Benchmark-only variants of the trainer, for A/Bs --------------------------------------------
+# Each is a change that was tried and is not (or not yet) in the package, written as a patch of one
+# module attribute: ``patch()`` returns (module, attribute name, new value). ``--NAME`` (dashes)
+# switches it on for a whole process (million_steps, seed_scaling); ``switched(*names)`` for a
+# ``with`` block only (ab_variants: trace and compile inside it).
 
 
-def add_copied_q_input_option(p) -> None:
-    """``--copied-q-input``: the A/B of TwinQ's input copied to each head (below)."""
-    p.add_argument("--copied-q-input", action="store_true",
-                   help="TwinQ's input copied to each of its two heads (in_axes=0) instead of shared "
-                        "(in_axes=None), so no Q pass transposes the first layer's output: for an A/B")
+def _copy_params():
+    """networks.after_all (every optimizer write after every read of the old parameters, so XLA
+    need not copy them per update) made the identity: the trainer as it was before it. On an
+    H100 after_all is 1.04x (session 12)."""
+    import smm_jax.networks  # noqa: PLC0415
+    return smm_jax.networks, "after_all", lambda grads: grads
 
 
-def copied_q_input(on: bool) -> None:
-    """Benchmark-only A/B (not in the package: on 2 CPU cores full SMM ran at 0.94x / 0.96x with it,
-    best / median epochs, SAC mode at 1.01x / 1.02x; ``python -m benchmarks.ab_variants``,
-    2026-12-15): with ``on``, SAC's twin Q copies its input to each head
-    instead of sharing it. A shared input makes the first layer's output (batch, head, hidden),
-    transposed to (head, batch, hidden) in each Q pass (5 per update); copied, every layer is one
-    batched matmul with the head axis in front. Same parameters and values. Call before
-    ``make_train``."""
-    if on:
-        import flax.linen as nn  # noqa: PLC0415
+def _copied_q_input():
+    """SAC's twin Q copies its input to each head instead of sharing it. A shared input makes the
+    first layer's output (batch, head, hidden), transposed to (head, batch, hidden) in each Q pass
+    (5 per update); copied, every layer is one batched matmul with the head axis in front. Same
+    parameters and values. On 2 CPU cores full SMM ran at 0.94x / 0.96x with it, SAC mode 1.01x /
+    1.02x (best / median epochs, ``ab_variants``, 2026-12-15); H100 1.00-1.02x (session 12)."""
+    import flax.linen as nn  # noqa: PLC0415
 
-        import smm_jax.networks  # noqa: PLC0415
-        import smm_jax.sac  # noqa: PLC0415
+    import smm_jax.networks  # noqa: PLC0415
+    import smm_jax.sac  # noqa: PLC0415
 
-        class CopiedInputTwinQ(smm_jax.networks.TwinQ):
-            @nn.compact
-            def __call__(self, s, z, a):
-                x = jax.numpy.concatenate([s, z, a], -1)
-                ensemble = nn.vmap(smm_jax.networks.MLP, variable_axes={"params": 0},
-                                   split_rngs={"params": True}, in_axes=0, out_axes=0, axis_size=2)
-                return ensemble(self.hidden, 1)(jax.numpy.broadcast_to(x, (2,) + x.shape))[..., 0]
-        smm_jax.sac.TwinQ = CopiedInputTwinQ
+    class CopiedInputTwinQ(smm_jax.networks.TwinQ):
+        @nn.compact
+        def __call__(self, s, z, a):
+            x = jax.numpy.concatenate([s, z, a], -1)
+            ensemble = nn.vmap(smm_jax.networks.MLP, variable_axes={"params": 0},
+                               split_rngs={"params": True}, in_axes=0, out_axes=0, axis_size=2)
+            return ensemble(self.hidden, 1)(jax.numpy.broadcast_to(x, (2,) + x.shape))[..., 0]
+    return smm_jax.sac, "TwinQ", CopiedInputTwinQ
 
 
-def copy_params(on: bool) -> None:
-    """Benchmark-only A/B: with ``on``, ``networks.after_all`` (every optimizer write after every
-    read of the old parameters, so XLA need not copy them per update) becomes the identity for
-    every optimizer step of this process, i.e. the trainer as it was before it. Call before
-    ``make_train``."""
-    if on:
-        import smm_jax.networks  # noqa: PLC0415
-        smm_jax.networks.after_all = lambda grads: grads
+def _flat_opt():
+    """Every ``optax.adam`` the trainer builds is ``optax.flatten(optax.adam(...))``: the gradients
+    concatenated into one vector, one Adam step on it, the update split back; on a GPU fewer,
+    larger optimizer kernels. On 2 CPU cores SAC mode ran at 0.89x with it (session 10)."""
+    import optax  # noqa: PLC0415
+    adam = optax.adam
+    return optax, "adam", lambda *a, **k: optax.flatten(adam(*a, **k))
 
 
-def add_flat_opt_option(p) -> None:
-    """``--flat-opt``: the A/B of flat optimizer vectors (below)."""
-    p.add_argument("--flat-opt", action="store_true",
-                   help="every Adam of the trainer wrapped in optax.flatten (one update of one flat vector "
-                        "per optimizer instead of one per parameter leaf): for an A/B")
+def _one_hot_log_d():
+    """log d(z|s) picked from log_softmax by a one-hot product, whose gradient is elementwise,
+    instead of ``take_along_axis``, whose gradient is a scatter-add into zeros (two kernels on a
+    GPU). Same values up to rounding. On 2 CPU cores 668 vs 672 us per d update (session 12)."""
+    import jax.numpy as jnp  # noqa: PLC0415
+
+    import smm_jax.train  # noqa: PLC0415
+
+    def log_d_of(logits, z):
+        return jnp.sum(jax.nn.one_hot(z, logits.shape[-1]) * jax.nn.log_softmax(logits), -1)
+    return smm_jax.train, "log_d_of", log_d_of
 
 
-def flat_opt(on: bool) -> None:
-    """Benchmark-only A/B (on 2 CPU cores SAC mode ran at 0.89x with it, session 10): with ``on``,
-    every ``optax.adam`` the trainer builds in this process is ``optax.flatten(optax.adam(...))``:
-    the gradients concatenated into one vector, one Adam step on it, the update split back. On a
-    GPU that is fewer, larger optimizer kernels. Call before ``make_train``."""
-    if on:
-        import optax  # noqa: PLC0415
-        adam = optax.adam
-        optax.adam = lambda *a, **k: optax.flatten(adam(*a, **k))
+def _per_leaf_metrics():
+    """The scans' metric sums kept per metric leaf (``tree.map(add)``, one small kernel per leaf on
+    a GPU) instead of one flat vector (``smm_jax.train.summed_scan``): the trainer as it was
+    before session 13. Same values."""
+    import smm_jax.train  # noqa: PLC0415
+
+    def summed_scan(body, carry, zeros, xs=None, length=None):
+        def f(c, x):
+            c, total = c
+            c, m = body(c, x)
+            return (c, jax.tree.map(jax.numpy.add, total, m)), None
+        (carry, total), _ = jax.lax.scan(f, (carry, zeros), xs, length=length)
+        return carry, total
+    return smm_jax.train, "summed_scan", summed_scan
 
 
-def add_one_hot_log_d_option(p) -> None:
-    """``--one-hot-log-d``: the A/B of log d(z|s) through a one-hot product (below)."""
-    p.add_argument("--one-hot-log-d", action="store_true",
-                   help="log d(z|s) as sum(one_hot(z) * log_softmax(logits)) instead of take_along_axis "
-                        "(no scatter in d's backward pass): for an A/B")
+# name: (patch, --flag help, tag in a RESULTS.md line)
+VARIANTS = {
+    "copy_params": (_copy_params, "networks.after_all off: parameters copied before their in-place "
+                    "optimizer steps again", "params copied per update (after_all off)"),
+    "copied_q_input": (_copied_q_input, "TwinQ's input copied to each of its two heads (in_axes=0) "
+                       "instead of shared (in_axes=None)", "twin Q input copied to each head"),
+    "flat_opt": (_flat_opt, "every Adam of the trainer through optax.flatten (one flat vector per "
+                 "optimizer instead of one update per parameter leaf)", "flat Adam vectors (optax.flatten)"),
+    "one_hot_log_d": (_one_hot_log_d, "log d(z|s) as sum(one_hot(z) * log_softmax(logits)) instead of "
+                      "take_along_axis (no scatter in d's backward pass)", "log d by one-hot"),
+    "per_leaf_metrics": (_per_leaf_metrics, "the scans' metric sums kept per leaf instead of as one flat "
+                         "vector (the trainer before summed_scan)", "metrics summed per leaf"),
+}
 
 
-def one_hot_log_d(on: bool) -> None:
-    """Benchmark-only A/B: with ``on``, ``smm_jax.train.log_d_of`` picks log d(z|s) by a one-hot
-    product, whose gradient is elementwise, instead of ``take_along_axis``, whose gradient is a
-    scatter-add into zeros (two kernels on a GPU). On 2 CPU cores: 668 vs 672 us per d update
-    (session 12, by hand). Same values up to rounding. Call before ``make_train``."""
-    if on:
-        import jax.numpy as jnp  # noqa: PLC0415
+def add_variant_options(p) -> None:
+    """``--copy-params``, ``--copied-q-input``, ... (one flag per entry of VARIANTS), for an A/B."""
+    for name, (_, help_, _tag) in VARIANTS.items():
+        p.add_argument("--" + name.replace("_", "-"), action="store_true", help=help_ + ": for an A/B")
 
-        import smm_jax.train  # noqa: PLC0415
 
-        def log_d_of(logits, z):
-            return jnp.sum(jax.nn.one_hot(z, logits.shape[-1]) * jax.nn.log_softmax(logits), -1)
-        smm_jax.train.log_d_of = log_d_of
+def apply_variants(args) -> dict:
+    """Switches on, for this whole process, the variants whose flags are set in ``args``; returns
+    {name: on} for the results JSON. Call before ``make_train``."""
+    on = {name: bool(getattr(args, name)) for name in VARIANTS}
+    for name in VARIANTS:
+        if on[name]:
+            module, attr, value = VARIANTS[name][0]()
+            setattr(module, attr, value)
+    return on
+
+
+def variant_tags(on: dict) -> str:
+    """', tag, tag' for the variants on, for a RESULTS.md line."""
+    return "".join(", " + VARIANTS[name][2] for name, v in on.items() if v)
 
 
 @contextlib.contextmanager
-def switched(copy_params_on: bool = False, copied_q_input_on: bool = False):
-    """The two benchmark-only variants above, applied for the ``with`` block only (trace and compile
-    inside it), so one process can time the trainer with and without them, interleaved."""
-    import smm_jax.networks  # noqa: PLC0415
-    import smm_jax.sac  # noqa: PLC0415
-    saved = smm_jax.sac.TwinQ, smm_jax.networks.after_all
-    copy_params(copy_params_on)
-    copied_q_input(copied_q_input_on)
+def switched(*names):
+    """The named variants applied for the ``with`` block only (trace and compile inside it), so one
+    process can time the trainer with and without them, interleaved."""
+    saved = []
     try:
+        for name in names:
+            module, attr, value = VARIANTS[name][0]()
+            saved.append((module, attr, getattr(module, attr)))
+            setattr(module, attr, value)
         yield
     finally:
-        smm_jax.sac.TwinQ, smm_jax.networks.after_all = saved
+        for module, attr, old in reversed(saved):
+            setattr(module, attr, old)
 
 
 def record(name: str, results: dict, summary: str) -> Path:

@@ -14,9 +14,8 @@ import time
 
 import jax
 
-from benchmarks.common import (add_copied_q_input_option, add_copy_params_option, add_flat_opt_option,
-                               add_one_hot_log_d_option, add_plain_vmap_option, copied_q_input,
-                               copy_params, flat_opt, one_hot_log_d, record, seeds_epoch, unroll_substeps)
+from benchmarks.common import (add_plain_vmap_option, add_variant_options, apply_variants, record, seeds_epoch,
+                               unroll_substeps, variant_tags)
 from smm_jax import default_config, make_train, override
 from smm_jax.train import make_env
 
@@ -33,15 +32,9 @@ def main(argv=None):
     add_plain_vmap_option(p)
     p.add_argument("--unroll-substeps", action="store_true",
                    help="the env's physics substeps unrolled (benchmarks.common.unroll_substeps), for an A/B")
-    add_copy_params_option(p)
-    add_copied_q_input_option(p)
-    add_flat_opt_option(p)
-    add_one_hot_log_d_option(p)
+    add_variant_options(p)
     args = p.parse_args(argv)
-    copy_params(args.copy_params)
-    copied_q_input(args.copied_q_input)
-    flat_opt(args.flat_opt)
-    one_hot_log_d(args.one_hot_log_d)
+    variants = apply_variants(args)
     n = args.num_envs
     spe = (args.steps_per_epoch // n) * n
     cfg = override(default_config("point_star", "smm"), {
@@ -72,8 +65,7 @@ def main(argv=None):
     steps_per_s = (done - 1) * spe / max(steady, 1e-9)           # per seed
     projected = compile_and_first + (train.num_epochs - 1) * spe / max(steps_per_s, 1e-9)
     res = {"vmap": "plain jax.vmap" if args.plain_vmap else "vmap_epoch",
-           "unroll_substeps": args.unroll_substeps, "copy_params": args.copy_params, "copied_q_input": args.copied_q_input,
-           "flat_opt": args.flat_opt, "one_hot_log_d": args.one_hot_log_d, **split, "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
+           "unroll_substeps": args.unroll_substeps, **variants, **split, "seeds": args.seeds, "num_envs": n, "capacity": args.capacity, "updates_per_env_step": 1, "hidden": args.hidden,
            "env_steps_per_seed": train.num_epochs * spe, "epochs_run": done, "compile_and_first_epoch_s": compile_and_first,
            "env_steps_per_s_per_seed": steps_per_s, "env_steps_per_s_total": steps_per_s * args.seeds,
            "updates_per_s_total": steps_per_s * args.seeds, "projected_total_s": projected,
@@ -81,10 +73,7 @@ def main(argv=None):
     summary = (f"point_star SMM K=4, {args.seeds} seeds x {train.num_epochs * spe:,} env steps, 1 update/env step, "
                f"N={n}, {args.hidden}x{args.hidden}, replay {args.capacity:,}{', plain jax.vmap' if args.plain_vmap else ''}"
                f"{', substeps unrolled' if args.unroll_substeps else ''}"
-               f"{', params copied per update (after_all off)' if args.copy_params else ''}"
-               f"{', twin Q input copied to each head' if args.copied_q_input else ''}"
-               f"{', flat Adam vectors (optax.flatten)' if args.flat_opt else ''}"
-               f"{', log d by one-hot' if args.one_hot_log_d else ''}: {steps_per_s:.0f} env steps/s per seed "
+               f"{variant_tags(variants)}: {steps_per_s:.0f} env steps/s per seed "
                f"({steps_per_s * args.seeds:.0f} total = updates/s total), compile+first epoch "
                f"{compile_and_first:.0f} s (init {split['init_s']:.1f}, lower {split['lower_s']:.1f}, compile "
                f"{split['compile_s']:.1f}, first epoch {split['first_epoch_s']:.1f}), projected {projected:.0f} s for the whole run "

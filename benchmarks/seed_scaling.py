@@ -19,9 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
 
-from benchmarks.common import (add_copied_q_input_option, add_copy_params_option, add_flat_opt_option,  # noqa: E402
-                               add_one_hot_log_d_option, add_plain_vmap_option,
-                               copied_q_input, copy_params, flat_opt, one_hot_log_d, record, seeds_epoch)
+from benchmarks.common import (add_plain_vmap_option, add_variant_options, apply_variants, record,  # noqa: E402
+                               seeds_epoch, variant_tags)
 from smm_jax import default_config, make_train, override  # noqa: E402
 from smm_jax.cli import parse_sets  # noqa: E402
 
@@ -35,15 +34,9 @@ def main(argv=None):
     p.add_argument("--matmul-precision", default=None, choices=["bfloat16", "tensorfloat32", "float32"],
                    help="jax_default_matmul_precision for the whole run (default: jax's own default)")
     add_plain_vmap_option(p)
-    add_copy_params_option(p)
-    add_copied_q_input_option(p)
-    add_flat_opt_option(p)
-    add_one_hot_log_d_option(p)
+    add_variant_options(p)
     a = p.parse_args(argv)
-    copy_params(a.copy_params)
-    copied_q_input(a.copied_q_input)
-    flat_opt(a.flat_opt)
-    one_hot_log_d(a.one_hot_log_d)
+    variants = apply_variants(a)
     if a.matmul_precision:
         jax.config.update("jax_default_matmul_precision", a.matmul_precision)
     cfg = override(default_config(a.env, "smm"), {"smm.num_skills": 4, "density.kind": "histogram",
@@ -56,8 +49,7 @@ def main(argv=None):
     res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
            "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe,
            "matmul_precision": a.matmul_precision or "default",
-           "vmap": "plain jax.vmap" if a.plain_vmap else "vmap_epoch", "copy_params": a.copy_params, "copied_q_input": a.copied_q_input,
-           "flat_opt": a.flat_opt, "one_hot_log_d": a.one_hot_log_d, "runs": []}
+           "vmap": "plain jax.vmap" if a.plain_vmap else "vmap_epoch", **variants, "runs": []}
     for s in a.seeds:
         keys = jax.random.split(jax.random.key(0), s)
         ts = jax.jit(jax.vmap(train.init))(keys)
@@ -85,10 +77,7 @@ def main(argv=None):
                f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}"
                + (f" matmuls {a.matmul_precision}" if a.matmul_precision else "")
                + (" plain jax.vmap" if a.plain_vmap else "")
-               + (" params copied per update (after_all off)" if a.copy_params else "")
-               + (" twin Q input copied to each head" if a.copied_q_input else "")
-               + (" flat Adam vectors (optax.flatten)" if a.flat_opt else "")
-               + (" log d by one-hot" if a.one_hot_log_d else "") + ": " + ", ".join(
+               + variant_tags(variants) + ": " + ", ".join(
                    f"S={r['seeds']} {r['env_steps_per_s']:.0f} steps/s ({r['env_steps_per_s'] / base['env_steps_per_s']:.1f}x"
                    f" S={base['seeds']}, {r['seconds_per_seed_epoch'] * 1000:.0f} ms/seed-epoch, 1M steps each in "
                    f"{r['projected_s_for_1M_env_steps_per_seed']:.0f} s)" for r in res["runs"]))

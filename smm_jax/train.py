@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import optax
 from brax.envs.wrappers.training import EpisodeWrapper
 from flax import struct
+from jax.flatten_util import ravel_pytree
 
 from smm_jax import config as config_lib
 from smm_jax import networks, replay
@@ -96,6 +97,23 @@ def _raw_key(key):
 def log_d_of(logits, z):
     """log d(z|s) from d's logits, for integer skills z."""
     return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
+
+
+def summed_scan(body, carry, zeros, xs=None, length=None):
+    """``lax.scan`` of ``body(carry, x) -> (carry, metrics)``, returning ``(carry, the metrics summed
+    over the steps)``; ``zeros`` is the metrics pytree at zero. The sum is kept in the scan's carry
+    as one flat vector (``ravel_pytree``): one fused add per step, where a sum per metric leaf is
+    one small kernel each on a GPU (the loop is kernel-bound there), and where stacked outputs
+    would add a dynamic-update-slice per metric per step and the reductions after. Integer
+    metrics (counts) ride along as float32: exact below 2**24."""
+    flat0, unravel = ravel_pytree(zeros)
+
+    def f(c, x):
+        c, total = c
+        c, m = body(c, x)
+        return (c, total + ravel_pytree(m)[0]), None
+    (carry, total), _ = jax.lax.scan(f, (carry, flat0), xs, length=length)
+    return carry, unravel(total)
 
 
 def make_train(cfg: config_lib.Config, env=None):
@@ -283,19 +301,12 @@ def make_train(cfg: config_lib.Config, env=None):
             shapes["update"] = jax.eval_shape(lambda t: update(t, jax.random.split(t.rng)[0])[1], ts)
         return ts, zeros_like_tree(shapes["update"])
 
-    # Metrics are summed in the scans' carries, not stacked as their outputs and reduced after:
-    # one fused add per step instead of a dynamic-update-slice per metric per step plus the
-    # reductions (fewer kernels per step on a GPU, where the one-seed step is kernel-bound).
     def updates(ts: TrainState):
         if U == 0:   # updates switched off (benchmarks: trainer overhead over the raw env)
             return no_updates(ts)
         rng, key = jax.random.split(ts.rng)
-
-        def one(carry, k):
-            ts, total = carry
-            ts, m = update(ts, k)
-            return (ts, jax.tree.map(jnp.add, total, m)), None
-        (ts, total), _ = jax.lax.scan(one, no_updates(ts.replace(rng=rng)), jax.random.split(key, U))
+        ts, zeros = no_updates(ts.replace(rng=rng))
+        ts, total = summed_scan(update, ts, zeros, jax.random.split(key, U))
         return ts, jax.tree.map(lambda v: v / U, total)
 
     def step(ts: TrainState):
@@ -305,10 +316,6 @@ def make_train(cfg: config_lib.Config, env=None):
         ts, um = jax.lax.cond(learning, updates, no_updates, ts)
         return ts, (em, um, learning.astype(jnp.int32))
 
-    def train_step(carry, _):
-        ts, totals = carry
-        ts, m = step(ts)
-        return (ts, jax.tree.map(jnp.add, totals, m)), None
 
     def init(key) -> TrainState:
         key = _raw_key(key)
@@ -339,7 +346,7 @@ def make_train(cfg: config_lib.Config, env=None):
     def epoch(ts: TrainState):
         """``steps_per_epoch`` env steps with updates; returns the new state and the epoch's metrics."""
         zeros = (no_env_metrics(), no_updates(ts)[1], jnp.zeros((), jnp.int32))
-        (ts, (em, um, n_learned)), _ = jax.lax.scan(train_step, (ts, zeros), None, length=steps_per_epoch)
+        ts, (em, um, n_learned) = summed_scan(lambda ts, _: step(ts), ts, zeros, None, steps_per_epoch)
         episodes = em["episodes"]
         # update metrics average over the steps that did update
         metrics = {k: v / jnp.maximum(n_learned, 1) for k, v in um.items()}

@@ -3,7 +3,8 @@
 #   bash benchmarks/gpu_profile.sh OUT_DIR [python]
 # The million-step run at N = 128 envs (1 update per env step: U = N per vector step, so the env
 # step's fixed cost is shared by N updates) with and without the variants of benchmarks.common
-# (--per-leaf-metrics, --flat-opt, --one-hot-log-d) and XLA's autotuning (compile time); the
+# (--per-leaf-metrics, --flat-opt, --one-hot-log-d), XLA's autotuning off (compile time) and
+# --xla_gpu_triton_gemm_any (mujoco_playground's GPU flag); the
 # 1-vs-64-seed scaling with and without --per-leaf-metrics and --flat-opt; profile_step
 # at the seed-scaling config (1 and 64 seeds, 1 update per vector step) and at the million-step
 # config (8 seeds, 16 updates per vector step), for per-scope tables. The targets first; a run that does not fit
@@ -35,7 +36,7 @@ step() {   # step LIMIT_SECONDS ARGS...
   [ "$rc" -eq 0 ] || status=1
 }
 S="train.num_envs=16 train.steps_per_epoch=1024"
-M="-m benchmarks.million_steps --seeds 8 --seconds 20"
+M="-m benchmarks.million_steps --seeds 8 --seconds 15"
 # Most telling first (the targets, then the A/Bs): a step that does not fit the budget is skipped,
 # the archives are still made.
 X="-m benchmarks.seed_scaling --seeds 1 64 --set $S train.updates_per_step=1"
@@ -46,8 +47,9 @@ step 75 "$PY" $M --num-envs 128 --one-hot-log-d
 step 70 "$PY" $X
 step 70 "$PY" $X --per-leaf-metrics
 step 75 env XLA_FLAGS=--xla_gpu_autotune_level=0 "$PY" $M --num-envs 128   # compile without autotuning
-step 70 "$PY" $X --flat-opt
+step 75 env XLA_FLAGS=--xla_gpu_triton_gemm_any=true "$PY" $M --num-envs 128   # mujoco_playground's flag
 step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
+step 70 "$PY" $X --flat-opt
 step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
 # (XLA's exhaustive GEMM tiling search is not run: at N = 128 its autotuning did not finish
 # compiling within 110 s, session 12.)

@@ -62,8 +62,8 @@ def unroll_substeps(env):
 
 
 # --- Benchmark-only variants of the trainer, for A/Bs --------------------------------------------
-# Each is a change that was tried and is not (or not yet) in the package, written as a patch of one
-# module attribute: ``patch()`` returns (module, attribute name, new value). ``--NAME`` (dashes)
+# Each is a change tried and not (or not yet) in the package, or the package as it was before a
+# change that is, written as a patch of one module attribute: ``patch()`` returns (module, attribute name, new value). ``--NAME`` (dashes)
 # switches it on for a whole process (million_steps, seed_scaling); ``switched(*names)`` for a
 # ``with`` block only (ab_variants: trace and compile inside it).
 
@@ -100,7 +100,9 @@ def _copied_q_input():
 def _flat_opt():
     """Every ``optax.adam`` the trainer builds is ``optax.flatten(optax.adam(...))``: the gradients
     concatenated into one vector, one Adam step on it, the update split back; on a GPU fewer,
-    larger optimizer kernels. On 2 CPU cores SAC mode ran at 0.89x with it (session 10)."""
+    larger optimizer kernels. On 2 CPU cores SAC mode ran at 0.89x with it (session 10); on an
+    H100 the 8-seed million-step run at 0.95x (session 13): concatenating and splitting cost more
+    than the kernels saved."""
     import optax  # noqa: PLC0415
     adam = optax.adam
     return optax, "adam", lambda *a, **k: optax.flatten(adam(*a, **k))
@@ -109,7 +111,8 @@ def _flat_opt():
 def _one_hot_log_d():
     """log d(z|s) picked from log_softmax by a one-hot product, whose gradient is elementwise,
     instead of ``take_along_axis``, whose gradient is a scatter-add into zeros (two kernels on a
-    GPU). Same values up to rounding. On 2 CPU cores 668 vs 672 us per d update (session 12)."""
+    GPU). Same values up to rounding. On 2 CPU cores 668 vs 672 us per d update (session 12); on an
+    H100 the 8-seed million-step run at 1.00x (session 13)."""
     import jax.numpy as jnp  # noqa: PLC0415
 
     import smm_jax.train  # noqa: PLC0415
@@ -122,7 +125,8 @@ def _one_hot_log_d():
 def _per_leaf_metrics():
     """The scans' metric sums kept per metric leaf (``tree.map(add)``, one small kernel per leaf on
     a GPU) instead of one flat vector (``smm_jax.train.summed_scan``): the trainer as it was
-    before session 13. Same values."""
+    before session 13. Same values. On an H100 the 8-seed million-step run at 0.97x (session 13);
+    on 2 CPU cores 0.98-1.01x."""
     import smm_jax.train  # noqa: PLC0415
 
     def summed_scan(body, carry, zeros, xs=None, length=None):

@@ -103,7 +103,8 @@ def summed_scan(body, carry, zeros, xs=None, length=None):
     """``lax.scan`` of ``body(carry, x) -> (carry, metrics)``, returning ``(carry, the metrics summed
     over the steps)``; ``zeros`` is the metrics pytree at zero. The sum is kept in the scan's carry
     as one flat vector (``ravel_pytree``): one fused add per step, where a sum per metric leaf is
-    one small kernel each on a GPU (the loop is kernel-bound there), and where stacked outputs
+    one small kernel each on a GPU (the loop is kernel-bound there: 1.03x for the 8-seed
+    million-step run on an H100, ``benchmarks/README.md``), and where stacked outputs
     would add a dynamic-update-slice per metric per step and the reductions after. Integer
     metrics (counts) ride along as float32: exact below 2**24."""
     flat0, unravel = ravel_pytree(zeros)

@@ -257,6 +257,38 @@ def test_ant_star_builds_steps_and_stays_inside():
 
 
 # ---- two_state and bandit --------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["point_star", "ant_star"])
+def test_reset_without_forward_steps_as_brax_init(name):
+    """StarPipelineEnv.pipeline_init skips mjx.forward's dynamics and collision passes: the reset
+    state has brax's structure, positions and observations, and two steps later every leaf of the
+    state is bitwise what brax's own init (full mjx.forward) leads to."""
+    from brax.envs.base import PipelineEnv
+    env = envs.make(name)
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    acts = jax.random.uniform(jax.random.PRNGKey(4), (2, 4, env.action_size), minval=-1, maxval=1)
+
+    def roll(init):
+        env.pipeline_init = init
+        try:
+            @jax.jit
+            def f(keys, acts):
+                s0 = jax.vmap(env.reset)(keys)
+                return s0, jax.lax.scan(lambda s, a: (jax.vmap(env.step)(s, a), None), s0, acts)[0]
+            return f(keys, acts)
+        finally:
+            del env.pipeline_init
+    ours0, ours = roll(env.pipeline_init)
+    brax0, brax = roll(lambda *a, **k: PipelineEnv.pipeline_init(env, *a, **k))
+    assert jax.tree.structure(ours0) == jax.tree.structure(brax0)
+    for a, b in [(ours0.obs, brax0.obs), (ours0.pipeline_state.x.pos, brax0.pipeline_state.x.pos),
+                 (ours0.pipeline_state.xd.vel, brax0.pipeline_state.xd.vel)]:
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    leaves = zip(jax.tree.leaves(ours), jax.tree.leaves(brax))
+    assert all(np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True) for a, b in leaves)
+    with pytest.raises(ValueError, match="no act or ctrl"):
+        env.pipeline_init(jnp.zeros(env.sys.nq), jnp.zeros(env.sys.nv), ctrl=jnp.zeros(env.action_size))
+
+
 def test_two_state_transition_frequencies():
     env = envs.make("two_state")
     n = 20000

@@ -52,6 +52,7 @@ from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
 import envs as _envs
+from envs.mjx_init import KinematicInit
 
 NAME = "fetch_table"
 TASKS = ("explore", "goal")
@@ -129,7 +130,7 @@ def fetch_xml(timestep: float, iterations: int, ls_iterations: int, kp: float, k
 </mujoco>"""
 
 
-class FetchTable(PipelineEnv):
+class FetchTable(KinematicInit, PipelineEnv):
     """Two-finger gripper, block and table; see the module docstring."""
 
     def __init__(self, task: str = "explore", goal=(0.15, 0.2), goal_eps: float = 0.05,

@@ -257,11 +257,12 @@ def test_ant_star_builds_steps_and_stays_inside():
 
 
 # ---- two_state and bandit --------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["point_star", "ant_star"])
+@pytest.mark.parametrize("name", ["point_star", "ant_star", "fetch_table"])
 def test_reset_without_forward_steps_as_brax_init(name):
-    """StarPipelineEnv.pipeline_init skips mjx.forward's dynamics and collision passes: the reset
+    """envs.mjx_init.kinematic_init skips mjx.forward's dynamics and collision passes: the reset
     state has brax's structure, positions and observations, and two steps later every leaf of the
-    state is bitwise what brax's own init (full mjx.forward) leads to."""
+    state is bitwise what brax's own init (full mjx.forward) leads to (fetch_table's reset also
+    passes act and ctrl)."""
     from brax.envs.base import PipelineEnv
     env = envs.make(name)
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
@@ -285,8 +286,6 @@ def test_reset_without_forward_steps_as_brax_init(name):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     leaves = zip(jax.tree.leaves(ours), jax.tree.leaves(brax))
     assert all(np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True) for a, b in leaves)
-    with pytest.raises(ValueError, match="no act or ctrl"):
-        env.pipeline_init(jnp.zeros(env.sys.nq), jnp.zeros(env.sys.nv), ctrl=jnp.zeros(env.action_size))
 
 
 def test_two_state_transition_frequencies():

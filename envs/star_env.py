@@ -4,8 +4,7 @@ A subclass sets ``self.star`` (a ``Star``), keeps the agent's xy in ``q[:2]`` an
 and ``reset``; both check MuJoCo's ``jacobian`` option with ``check_jacobian``. ``pipeline_init``
 is brax's MJX init without ``mjx.forward`` (``envs.mjx_init``). The reward is r_goal(xy); metrics
 (per-env scalars) are goal, x, y and hall, merged into the metrics already in the state so brax
-wrappers keep theirs. Episodes never terminate
-(done = 0); they end by time limit.
+wrappers keep theirs. Episodes never terminate (done = 0); they end by time limit.
 """
 from __future__ import annotations
 

@@ -256,7 +256,6 @@ def test_ant_star_builds_steps_and_stays_inside():
     assert float(env.star.signed_distance(xy).min()) >= 0.0
 
 
-# ---- two_state and bandit --------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["point_star", "ant_star", "fetch_table"])
 def test_reset_without_forward_steps_as_brax_init(name):
     """envs.mjx_init.kinematic_init skips mjx.forward's dynamics and collision passes: the reset
@@ -288,6 +287,7 @@ def test_reset_without_forward_steps_as_brax_init(name):
     assert all(np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True) for a, b in leaves)
 
 
+# ---- two_state and bandit --------------------------------------------------------------------
 def test_two_state_transition_frequencies():
     env = envs.make("two_state")
     n = 20000

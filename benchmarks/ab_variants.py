@@ -46,7 +46,7 @@ def main(argv=None):
     if "base" not in a.variants:
         p.error("--variants must include base (the ratios are against it)")
     for v in a.variants:
-        bad = [n for n in v.split("+") if n not in VARIANTS and v != "base"]
+        bad = [] if v == "base" else [n for n in v.split("+") if n not in VARIANTS]
         if bad:
             p.error(f"--variants: unknown {', '.join(bad)}; allowed: base, {', '.join(VARIANTS)} (or joined by +)")
     progs = {}

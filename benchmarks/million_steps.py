@@ -53,9 +53,10 @@ def main(argv=None):
     t_compile = time.perf_counter()
     ts, m = epoch(ts)
     jax.block_until_ready(m)
-    compile_and_first = time.perf_counter() - t0
+    t_first = time.perf_counter()
+    compile_and_first = t_first - t0
     split = {"init_s": t_init - t0, "lower_s": t_lower - t_init, "compile_s": t_compile - t_lower,
-             "first_epoch_s": t0 + compile_and_first - t_compile}
+             "first_epoch_s": t_first - t_compile}
     done, t1 = 1, time.perf_counter()
     while done < train.num_epochs and time.perf_counter() - t1 < args.seconds:
         ts, m = epoch(ts)

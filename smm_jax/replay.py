@@ -40,10 +40,21 @@ def add(buf: Buffer, batch: Any) -> Buffer:
                   size=jnp.minimum(buf.size + n, buf.capacity))
 
 
-@jax.named_scope("smm.replay_sample")
 def sample(buf: Buffer, key: jax.Array, batch_size: int) -> Any:
     """``batch_size`` transitions drawn uniformly (with replacement) from the filled rows."""
-    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buf.size, 1))
+    return take(buf, rows(buf, key, (batch_size,)))
+
+
+@jax.named_scope("smm.replay_rows")
+def rows(buf: Buffer, key: jax.Array, shape) -> jax.Array:
+    """Row indices of the given shape, uniform (with replacement) over the filled rows: draw
+    several batches' rows at once, then ``take`` each."""
+    return jax.random.randint(key, shape, 0, jnp.maximum(buf.size, 1))
+
+
+@jax.named_scope("smm.replay_sample")
+def take(buf: Buffer, idx: jax.Array) -> Any:
+    """The transitions at rows ``idx``."""
     return jax.tree.map(lambda d: d[idx], buf.data)
 
 

@@ -228,13 +228,14 @@ def make_train(cfg: config_lib.Config, env=None):
                 "goal_hits": jnp.zeros(num_goals), "r_env": jnp.zeros(())}
 
     @jax.named_scope("smm.update")
-    def update(ts: TrainState, key):
-        """One gradient update of q (VAE), d and SAC on a replay batch."""
-        k_batch, k_vae, k_sac = jax.random.split(key, 3)
-        b = replay.sample(ts.buffer, k_batch, B)
+    def update(ts: TrainState, rows_and_key):
+        """One gradient update of q (VAE), d and SAC on the replay rows ``idx``."""
+        idx, key = rows_and_key
+        b = replay.take(ts.buffer, idx)
         m = {}
         vae_state = ts.vae
         if q.kind == "vae":
+            k_vae, key = jax.random.split(key)
             log_q_before = vae_log_prob(ts.vae, b["s2"], b["z"])
             vae_state, vm = vae_update(ts.vae, b["s2"], b["z"], k_vae)
             m.update(vm)
@@ -288,7 +289,7 @@ def make_train(cfg: config_lib.Config, env=None):
         m["reward"] = jnp.mean(r)
         m["log_q"] = jnp.mean(log_q)
         batch = Batch(b["s"], jax.nn.one_hot(b["z"], K), b["a"], r, b["s2"], b["done"])
-        sac_state, sm = sac.update(ts.sac, batch, k_sac)
+        sac_state, sm = sac.update(ts.sac, batch, key)
         m.update(sm)
         return ts.replace(sac=sac_state, disc=disc, disc_opt=disc_opt_state, vae=vae_state, icm=icm_state), m
 
@@ -299,15 +300,18 @@ def make_train(cfg: config_lib.Config, env=None):
 
     def no_updates(ts: TrainState):
         if "update" not in shapes:
-            shapes["update"] = jax.eval_shape(lambda t: update(t, jax.random.split(t.rng)[0])[1], ts)
+            shapes["update"] = jax.eval_shape(lambda t: update(t, (jnp.zeros(B, jnp.int32), t.rng))[1], ts)
         return ts, zeros_like_tree(shapes["update"])
 
     def updates(ts: TrainState):
         if U == 0:   # updates switched off (benchmarks: trainer overhead over the raw env)
             return no_updates(ts)
-        rng, key = jax.random.split(ts.rng)
+        rng, k_rows, key = jax.random.split(ts.rng, 3)
         ts, zeros = no_updates(ts.replace(rng=rng))
-        ts, total = summed_scan(update, ts, zeros, jax.random.split(key, U))
+        # Every update's batch rows in one draw (the replay does not change during the updates):
+        # on a GPU each random draw inside the loop is a few small kernels per update.
+        idx = replay.rows(ts.buffer, k_rows, (U, B))
+        ts, total = summed_scan(update, ts, zeros, (idx, jax.random.split(key, U)))
         return ts, jax.tree.map(lambda v: v / U, total)
 
     def step(ts: TrainState):

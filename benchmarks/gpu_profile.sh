@@ -1,11 +1,10 @@
 #!/usr/bin/env bash
 # The issue-9 GPU profile in one device call of under 10 minutes, from the repo root:
 #   bash benchmarks/gpu_profile.sh OUT_DIR [python]
-# The million-step run at N = 128 envs (1 update per env step: U = N per vector step, so the env
-# step's fixed cost is shared by N updates) with and without the variants of benchmarks.common
-# (--per-leaf-metrics, --flat-opt, --one-hot-log-d), XLA's autotuning off (compile time) and
-# --xla_gpu_triton_gemm_any (mujoco_playground's GPU flag); the
-# 1-vs-64-seed scaling with and without --per-leaf-metrics and --flat-opt; profile_step
+# With AB_TREES set, benchmarks.ab_trees of this tree against those first. The million-step run
+# at N = 128 envs (1 update per env step: U = N per vector step, so the env step's fixed cost is
+# shared by N updates), and with --xla_gpu_triton_gemm_any (mujoco_playground's GPU flag); the
+# 1-vs-64-seed scaling, also with --per-leaf-metrics and --flat-opt; profile_step
 # at the seed-scaling config (1 and 64 seeds, 1 update per vector step) and at the million-step
 # config (8 seeds, 16 updates per vector step), for per-scope tables. The targets first; a run that does not fit
 # GPU_PROFILE_BUDGET_S (seconds, default 560) is skipped, so a call on a short device budget
@@ -40,17 +39,20 @@ M="-m benchmarks.million_steps --seeds 8 --seconds 15"
 # Most telling first (the targets, then the A/Bs): a step that does not fit the budget is skipped,
 # the archives are still made.
 X="-m benchmarks.seed_scaling --seeds 1 64 --set $S train.updates_per_step=1"
-step 75 "$PY" $M --num-envs 128  # the million-step target's best config (329 s in session 12)
-step 75 "$PY" $M --num-envs 128 --per-leaf-metrics
-step 75 "$PY" $M --num-envs 128 --flat-opt
-step 75 "$PY" $M --num-envs 128 --one-hot-log-d
+# AB_TREES="DIR ..." (older trees exported as benchmarks/ab_trees.py says): this tree against
+# them, interleaved, at the million-step config and at 64 seeds of the seed-scaling config.
+AB_TREES=${AB_TREES:-}
+[ -n "$AB_TREES" ] && step 200 "$PY" -m benchmarks.ab_trees --trees . $AB_TREES --preset million --seeds 8 --rounds 4
+step 75 "$PY" $M --num-envs 128  # the million-step target's best config (318 s in session 13)
 step 70 "$PY" $X
-step 70 "$PY" $X --per-leaf-metrics
-step 75 env XLA_FLAGS=--xla_gpu_autotune_level=0 "$PY" $M --num-envs 128   # compile without autotuning
+[ -n "$AB_TREES" ] && step 120 "$PY" -m benchmarks.ab_trees --trees . ${AB_TREES##* } --preset scaling --seeds 64 --rounds 4
+step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
 step 75 env XLA_FLAGS=--xla_gpu_triton_gemm_any=true "$PY" $M --num-envs 128   # mujoco_playground's flag
 step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
+step 70 "$PY" $X --per-leaf-metrics
 step 70 "$PY" $X --flat-opt
-step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
+# (Session 13 ran, and the package rejected: $M --num-envs 128 with --per-leaf-metrics 0.97x,
+# --flat-opt 0.95x, --one-hot-log-d 1.00x, XLA_FLAGS=--xla_gpu_autotune_level=0 0.47x.)
 # (XLA's exhaustive GEMM tiling search is not run: at N = 128 its autotuning did not finish
 # compiling within 110 s, session 12.)
 # What comes back from the device is at most 8 files of at most 16 MiB: RESULTS.md as it is, this

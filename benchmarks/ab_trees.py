@@ -81,7 +81,9 @@ def _commit(tree: Path) -> str:
     r = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
     dirty = subprocess.run(["git", "-C", str(tree), "status", "--porcelain", "--", "smm_jax", "envs"],
                            capture_output=True, text=True).stdout.strip()
-    return (r.stdout.strip() or "unknown") + ("+changes" if dirty else "")
+    if r.returncode != 0:      # not a git checkout (a device's copy of the tree): its folder's name
+        return tree.name
+    return r.stdout.strip() + ("+changes" if dirty else "")
 
 
 def _reply(w, tree) -> dict:

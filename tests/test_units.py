@@ -93,8 +93,9 @@ def test_sac_bootstraps_through_time_limits_and_no_entropy_mode():
 
 def test_rows_passes_give_each_loss_its_own_gradients():
     """One TwinQ pass over [critic rows; actor rows] with param_rows = the critic's, and one Policy
-    pass over [target rows; actor rows] with both rows = the actor's: the same values, and the same
-    gradients as separate passes with stop_gradient where a loss must not reach the parameters."""
+    pass over [target rows; actor rows] with both rows = the actor's (the target rows then act as
+    constants): the same values, and the same gradients as separate passes with stop_gradient where
+    a loss must not reach the parameters."""
     from smm_jax.networks import Policy, TwinQ
     n, k = 5, jax.random.split(jax.random.key(3), 8)
     s, s2, z, a_buf = (jax.random.normal(k[i], (n, d)) for i, d in enumerate((3, 3, 2, 2)))
@@ -108,7 +109,7 @@ def test_rows_passes_give_each_loss_its_own_gradients():
         mean, _ = Policy((16, 8), 2, (n, 2 * n), (n, 2 * n)).apply(pp, both(s2, s), both(z, z))
         a = jnp.tanh(mean[n:])
         qs = TwinQ((16, 8), param_rows=(0, n)).apply(qp, both(s, s), both(z, z), both(a_buf, a))
-        return jnp.sum(g_q * qs) + jnp.sum(g_pi[:n] * sg(mean[:n])), (qs, mean)
+        return jnp.sum(g_q * qs) + jnp.sum(g_pi[:n] * mean[:n]), (qs, mean)   # rows :n: constants
 
     def separate(qp, pp):
         mean = jnp.concatenate([sg(pi.apply(pp, s2, z)[0]), pi.apply(pp, s, z)[0]])

@@ -26,6 +26,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.common import record  # noqa: E402
+from benchmarks.million_steps import million_sets  # noqa: E402
 
 SMALL = {"density.kind": "histogram", "train.num_envs": 16, "train.updates_per_step": 1,
          "train.batch_size": 128, "sac.hidden": [256, 256], "smm.disc_hidden": [256, 256],
@@ -33,9 +34,7 @@ SMALL = {"density.kind": "histogram", "train.num_envs": 16, "train.updates_per_s
 PRESETS = {   # name: (method, config overrides)
     "sac": ("sac", {**SMALL, "smm.num_skills": 1}),
     "smm": ("smm", {**SMALL, "smm.num_skills": 4}),
-    "million": ("smm", {"smm.num_skills": 4, "train.num_envs": 128, "train.updates_per_step": 128,
-                        "train.steps_per_epoch": 9984, "sac.hidden": [300, 300],
-                        "smm.disc_hidden": [300, 300], "train.buffer_capacity": 1_000_000}),
+    "million": ("smm", million_sets(128)),
     "scaling": ("smm", {"smm.num_skills": 4, "density.kind": "histogram", "train.num_envs": 16,
                         "train.updates_per_step": 1, "train.steps_per_epoch": 1024,
                         "train.learning_starts": 128}),

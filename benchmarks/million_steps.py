@@ -20,6 +20,17 @@ from smm_jax import default_config, make_train, override
 from smm_jax.train import make_env
 
 
+def million_sets(n: int, steps_per_epoch: int = 10_000, steps: int = 1_000_000, hidden: int = 300,
+                 capacity: int = 1_000_000) -> dict:
+    """The target's config overrides of point_star SMM (also ab_trees' ``million`` preset): K=4,
+    histogram q, n envs, 1 update per env step (n per vector step), hidden x hidden nets (d too)."""
+    spe = (steps_per_epoch // n) * n
+    return {"smm.num_skills": 4, "train.num_envs": n, "train.updates_per_step": n,
+            "train.steps_per_epoch": spe, "train.total_env_steps": (steps // spe) * spe,
+            "sac.hidden": (hidden, hidden), "smm.disc_hidden": (hidden, hidden),
+            "train.buffer_capacity": capacity}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=8)
@@ -36,12 +47,9 @@ def main(argv=None):
     args = p.parse_args(argv)
     variants = apply_variants(args)
     n = args.num_envs
-    spe = (args.steps_per_epoch // n) * n
-    cfg = override(default_config("point_star", "smm"), {
-        "smm.num_skills": 4, "train.num_envs": n, "train.updates_per_step": n,     # 1 update per env step
-        "train.steps_per_epoch": spe, "train.total_env_steps": (args.steps // spe) * spe,
-        "sac.hidden": (args.hidden, args.hidden), "smm.disc_hidden": (args.hidden, args.hidden),
-        "train.buffer_capacity": args.capacity})
+    sets = million_sets(n, args.steps_per_epoch, args.steps, args.hidden, args.capacity)
+    spe = sets["train.steps_per_epoch"]
+    cfg = override(default_config("point_star", "smm"), sets)
     train = make_train(cfg, unroll_substeps(make_env(cfg)) if args.unroll_substeps else None)
     keys = jax.random.split(jax.random.key(0), args.seeds)
     t0 = time.perf_counter()

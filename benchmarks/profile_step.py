@@ -5,7 +5,7 @@ kernel (GPU) or per XLA op (CPU).
 For each S it reports the device time per train step, the number of kernels launched per train
 step, the top kernels by time with their share, and the time and kernels per piece of the trainer:
 each kernel's HLO instruction is looked up in the compiled program, whose metadata names the
-``smm.*`` scopes (``jax.named_scope``) it was traced in, e.g. ``update/sac/q (grad)``
+``smm.*`` scopes (``jax.named_scope``) it was traced in, e.g. ``update/sac/critic (grad)``
 (XLA:CPU's library GEMMs carry no op_name and count as ``other``). The raw trace
 (``*.xplane.pb``), the compiled program (``epoch.hlo.txt.gz``) and ``meta.json`` are kept under
 ``--trace-dir``/S<seeds>; ``--from-trace DIR`` summarises them again without running anything
@@ -107,7 +107,7 @@ def op_names(hlo_text: str) -> dict:
 
 
 def scope(op_name: str) -> str:
-    """The chain of ``smm.*`` named scopes in an op_name, e.g. ``update/sac/q (grad)``; a
+    """The chain of ``smm.*`` named scopes in an op_name, e.g. ``update/sac/critic (grad)``; a
     backward pass (``transpose(jvp(...))``) is marked; no smm scope -> ``other``."""
     first = op_name.split(";")[0]
     parts = list(dict.fromkeys(re.findall(r"smm\.(\w+)", first)))   # once each, in order

@@ -77,38 +77,26 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         mean, log_std = policy.apply(params, s, z)
         return sample_action(mean, log_std, key)
 
-    def losses(params, st, b: Batch, key):
-        """critic loss(Q) + actor loss(pi), both on the current parameters. The critic target's
-        policy pass (on s') and the actor's (on s) run as one pass over [s'; s], and the critic's Q
-        pass (on a from the replay) and the actor's (on a ~ pi) as one over [a; a_pi]: half the
-        matmul kernels, each twice as tall (on a GPU the kernels of an update are short, so their
-        number counts). ``networks.rows_dense`` keeps each loss's gradient to its own parameters:
-        pi learns from the actor's rows only, Q from the critic's rows only."""
-        qp, pp = params
-        n = b.s.shape[0]
-        both = lambda x, y: jnp.concatenate([x, y], 0)   # noqa: E731
-        with jax.named_scope("smm.policy"):
-            actor_rows = (n, 2 * n)
-            mean, log_std = Policy(policy.hidden, action_size, actor_rows, actor_rows).apply(
-                pp, both(b.s2, b.s), both(b.z, b.z))
-            a_all, logp_all = sample_action(mean, log_std, key)
-            a2, logp2 = jax.lax.stop_gradient((a_all[:n], logp_all[:n]))
-            a, logp = a_all[n:], logp_all[n:]
-        with jax.named_scope("smm.critic"):
-            q2 = jnp.min(q.apply(st.q_target, b.s2, b.z, a2), axis=0) - alpha_of(st) * logp2
-            target = jax.lax.stop_gradient(b.r + c.discount * (1.0 - b.done) * q2)
-        with jax.named_scope("smm.q"):
-            q_all = TwinQ(q.hidden, param_rows=(0, n)).apply(qp, both(b.s, b.s), both(b.z, b.z), both(b.a, a))
-            qs, q_pi = q_all[:, :n], jnp.min(q_all[:, n:], axis=0)
-            lq = 0.5 * jnp.mean(jnp.sum((qs - target) ** 2, axis=0))
-            lp = jnp.mean(alpha_of(st) * logp - q_pi)
-        return lq + lp, (lq, lp, jnp.mean(qs), logp)
+    @jax.named_scope("smm.critic")
+    def critic_loss(qp, st, b: Batch, key):
+        a2, logp2 = act(st.policy, b.s2, b.z, key)
+        q2 = jnp.min(q.apply(st.q_target, b.s2, b.z, a2), axis=0) - alpha_of(st) * logp2
+        target = jax.lax.stop_gradient(b.r + c.discount * (1.0 - b.done) * q2)
+        qs = q.apply(qp, b.s, b.z, b.a)
+        return 0.5 * jnp.mean(jnp.sum((qs - target) ** 2, axis=0)), jnp.mean(qs)
+
+    @jax.named_scope("smm.actor")
+    def actor_loss(pp, st, b: Batch, key):
+        a, logp = act(pp, b.s, b.z, key)
+        qmin = jnp.min(q.apply(st.q, b.s, b.z, a), axis=0)
+        return jnp.mean(alpha_of(st) * logp - qmin), logp
 
     @jax.named_scope("smm.sac")
     def update(st: SACState, b: Batch, key):
+        kc, ka = jax.random.split(key)
         # Both gradients from the same parameters (as rlkit's SAC, the released code's base).
-        (_, (lq, lp, qmean, logp)), (gq, gp) = jax.value_and_grad(losses, has_aux=True)(
-            (st.q, st.policy), st, b, key)
+        (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.q, st, b, kc)
+        (lp, logp), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
         gq, gp = networks.after_all((gq, gp))   # no parameter copied before its in-place step
         with jax.named_scope("smm.adam"):
             upd, q_opt_state = q_opt.update(gq, st.q_opt, st.q)

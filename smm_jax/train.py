@@ -16,8 +16,8 @@ one program (epoch by epoch: ``jax.vmap(train.init)`` and ``vmap_epoch(train.epo
 hyperparameters too.
 
 The pieces are traced under ``smm.*`` named scopes (``smm.env_step``, ``smm.env``, ``smm.update``,
-``smm.d``, ``smm.sac``, ``smm.policy``, ``smm.q``, ``smm.critic``, ``smm.adam``, ...), so a profile
-(xprof, or ``python -m benchmarks.profile_step``) can say which piece each kernel belongs to.
+``smm.d``, ``smm.sac``, ``smm.critic``, ``smm.actor``, ``smm.adam``, ...), so a profile (xprof, or
+``python -m benchmarks.profile_step``) can say which piece each kernel belongs to.
 """
 from __future__ import annotations
 

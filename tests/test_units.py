@@ -91,43 +91,6 @@ def test_sac_bootstraps_through_time_limits_and_no_entropy_mode():
     np.testing.assert_allclose(np.asarray(sac.q.apply(st.q, b.s, b.z, b.a)), 2.0, atol=0.15)
 
 
-def test_rows_passes_give_each_loss_its_own_gradients():
-    """One TwinQ pass over [critic rows; actor rows] with param_rows = the critic's, and one Policy
-    pass over [target rows; actor rows] with both rows = the actor's (the target rows then act as
-    constants): the same values, and the same gradients as separate passes with stop_gradient where
-    a loss must not reach the parameters."""
-    from smm_jax.networks import Policy, TwinQ
-    n, k = 5, jax.random.split(jax.random.key(3), 8)
-    s, s2, z, a_buf = (jax.random.normal(k[i], (n, d)) for i, d in enumerate((3, 3, 2, 2)))
-    q, pi = TwinQ((16, 8)), Policy((16, 8), 2)
-    qp, pp = q.init(k[4], s, z, a_buf), pi.init(k[5], s, z)
-    g_q, g_pi = jax.random.normal(k[6], (2, 2 * n)), jax.random.normal(k[7], (2 * n, 2))
-    both = lambda x, y: jnp.concatenate([x, y], 0)   # noqa: E731
-    sg = jax.lax.stop_gradient
-
-    def rows(qp, pp):
-        mean, _ = Policy((16, 8), 2, (n, 2 * n), (n, 2 * n)).apply(pp, both(s2, s), both(z, z))
-        a = jnp.tanh(mean[n:])
-        qs = TwinQ((16, 8), param_rows=(0, n)).apply(qp, both(s, s), both(z, z), both(a_buf, a))
-        return jnp.sum(g_q * qs) + jnp.sum(g_pi[:n] * mean[:n]), (qs, mean)   # rows :n: constants
-
-    def separate(qp, pp):
-        mean = jnp.concatenate([sg(pi.apply(pp, s2, z)[0]), pi.apply(pp, s, z)[0]])
-        a = jnp.tanh(mean[n:])
-        qs = jnp.concatenate([q.apply(qp, s, z, a_buf), q.apply(sg(qp), s, z, a)], 1)
-        return jnp.sum(g_q * qs) + jnp.sum(g_pi[:n] * mean[:n]), (qs, mean)
-
-    (v1, aux1), g1 = jax.value_and_grad(rows, (0, 1), has_aux=True)(qp, pp)
-    (v2, aux2), g2 = jax.value_and_grad(separate, (0, 1), has_aux=True)(qp, pp)
-    np.testing.assert_allclose(v1, v2, rtol=1e-5)
-    for x, y in zip(jax.tree.leaves((aux1, g1)), jax.tree.leaves((aux2, g2))):
-        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6)
-    # the trick matters: without the rows, the actor's rows leak into Q's gradient
-    a = jnp.tanh(pi.apply(pp, s, z)[0])
-    plain = jax.grad(lambda qp: jnp.sum(g_q * q.apply(qp, both(s, s), both(z, z), both(a_buf, a))))(qp)
-    assert not np.allclose(jax.tree.leaves(plain)[1], jax.tree.leaves(g1[0])[1], rtol=1e-3)
-
-
 def test_override_parses_checks_and_suggests():
     cfg = default_config("two_state")
     cfg = override(cfg, {"smm.num_skills": "3", "sac.learning_rate": "1e-3", "sac.hidden": "[16, 16]",
@@ -192,8 +155,7 @@ def test_profile_step_names_each_kernel_after_its_smm_scope():
               jnp.zeros(8))
     names = op_names(jax.jit(sac.update).lower(st, b, jax.random.key(1)).compile().as_text())
     scopes = {scope(op) for op in names.values()}
-    assert {"sac/policy", "sac/policy (grad)", "sac/critic", "sac/q", "sac/q (grad)", "sac/adam",
-            "sac/target"} <= scopes
+    assert {"sac/critic", "sac/critic (grad)", "sac/actor (grad)", "sac/adam", "sac/target"} <= scopes
     assert scope('jit(f)/smm.update/smm.sac/transpose(jvp(smm.update/smm.sac/smm.critic))/dot') == \
         "update/sac/critic (grad)"
     assert scope("jit(f)/while/body/add") == "other"

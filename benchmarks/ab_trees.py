@@ -78,10 +78,10 @@ def _commit(tree: Path) -> str:
     if f.exists():
         return f.read_text().strip()
     r = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    dirty = subprocess.run(["git", "-C", str(tree), "status", "--porcelain", "--", "smm_jax", "envs"],
-                           capture_output=True, text=True).stdout.strip()
     if r.returncode != 0:      # not a git checkout (a device's copy of the tree): its folder's name
         return tree.name
+    dirty = subprocess.run(["git", "-C", str(tree), "status", "--porcelain", "--", "smm_jax", "envs"],
+                           capture_output=True, text=True).stdout.strip()
     return r.stdout.strip() + ("+changes" if dirty else "")
 
 

@@ -63,9 +63,11 @@ def unroll_substeps(env):
 
 # --- Benchmark-only variants of the trainer, for A/Bs --------------------------------------------
 # Each is a change tried and not (or not yet) in the package, or the package as it was before a
-# change that is, written as a patch of one module attribute: ``patch()`` returns (module, attribute name, new value). ``--NAME`` (dashes)
-# switches it on for a whole process (million_steps, seed_scaling); ``switched(*names)`` for a
-# ``with`` block only (ab_variants: trace and compile inside it).
+# change that is, written as a patch of one module attribute: ``patch()`` returns (module,
+# attribute name, new value). ``--NAME`` (dashes) switches it on for a whole process
+# (million_steps, seed_scaling); ``switched(*names)`` for a ``with`` block only (ab_variants:
+# trace and compile inside it). A change to the package itself is A/B'd as a whole tree instead
+# (``ab_trees``).
 
 
 def _copy_params():

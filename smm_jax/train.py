@@ -229,7 +229,8 @@ def make_train(cfg: config_lib.Config, env=None):
 
     @jax.named_scope("smm.update")
     def update(ts: TrainState, rows_and_key):
-        """One gradient update of q (VAE), d and SAC on the replay rows ``idx``."""
+        """One gradient update of q (VAE), d and SAC on a replay batch: ``rows_and_key`` is (the
+        batch's replay rows, drawn for all the step's updates at once in ``updates``, a key)."""
         idx, key = rows_and_key
         b = replay.take(ts.buffer, idx)
         m = {}

@@ -3,11 +3,14 @@
 For each env's default config (SMM K=4, histogram q): trace+lower time and XLA compile time
 (``jax.jit(f).lower(...)`` then ``.compile()``) of ``train.init`` and ``train.epoch`` (the scan of
 the full train step: act, env step, replay add, histogram, updates), and with --whole also of the
-whole ``train(key)`` (a scan over epochs). Then a jitted epoch whose Python body bumps a counter
-each time it is traced runs --epochs epochs: the counter (and jit's cache size) must stay 1.
+whole ``train(key)`` (a scan over epochs) and, with --vmap-seeds S, of ``jax.vmap(train)`` over S
+keys (how the experiments run seeds; vmap's scan batching is part of its trace time). Then a jitted
+epoch whose Python body bumps a counter each time it is traced runs --epochs epochs: the counter
+(and jit's cache size) must stay 1.
 
     python -m benchmarks.compile_time                         # point_star and ant_star
     python -m benchmarks.compile_time --envs point_star --whole
+    python -m benchmarks.compile_time --envs point_star --whole --vmap-seeds 2
 """
 from __future__ import annotations
 
@@ -25,12 +28,15 @@ from smm_jax import default_config, make_train, override  # noqa: E402
 
 
 def lower_compile(fn, *args):
+    """{"trace_s", "lower_s" (trace + lowering to StableHLO), "compile_s" (XLA), "total_s"}, compiled."""
     t0 = time.perf_counter()
-    lowered = jax.jit(fn).lower(*args)
+    traced = jax.jit(fn).trace(*args)
+    tt = time.perf_counter()
+    lowered = traced.lower()
     t1 = time.perf_counter()
     compiled = lowered.compile()
     t2 = time.perf_counter()
-    return {"lower_s": t1 - t0, "compile_s": t2 - t1, "total_s": t2 - t0}, compiled
+    return {"trace_s": tt - t0, "lower_s": t1 - t0, "compile_s": t2 - t1, "total_s": t2 - t0}, compiled
 
 
 def main(argv=None):
@@ -40,6 +46,8 @@ def main(argv=None):
     p.add_argument("--steps-per-epoch", type=int, default=1000,
                    help="env steps per epoch (scan length: does not change compile time, keeps the check short)")
     p.add_argument("--whole", action="store_true", help="also compile the whole train(key)")
+    p.add_argument("--vmap-seeds", type=int, default=0, metavar="S",
+                   help="with --whole: also compile jax.vmap(train) over S keys")
     a = p.parse_args(argv)
     res, parts = {}, []
     for name in a.envs:
@@ -60,6 +68,9 @@ def main(argv=None):
         r["epoch"], _ = lower_compile(train.epoch, ts)
         if a.whole:
             r["train"], _ = lower_compile(train, key)
+            if a.vmap_seeds:
+                r["vmap_train"], _ = lower_compile(jax.vmap(train), jax.random.split(key, a.vmap_seeds))
+                r["vmap_train"]["seeds"] = a.vmap_seeds
         traces = {"n": 0}
 
         def counted_epoch(state):
@@ -79,7 +90,11 @@ def main(argv=None):
                 f"{r['init']['compile_s']:.1f}), epoch {r['epoch']['total_s']:.1f} s (lower {r['epoch']['lower_s']:.1f}"
                 f" + compile {r['epoch']['compile_s']:.1f})")
         if a.whole:
-            line += f", whole train {r['train']['total_s']:.1f} s"
+            line += f", whole train {r['train']['total_s']:.1f} s (lower {r['train']['lower_s']:.1f})"
+            if a.vmap_seeds:
+                v = r["vmap_train"]
+                line += (f", vmap over {a.vmap_seeds} seeds {v['total_s']:.1f} s (trace {v['trace_s']:.1f}, "
+                         f"lower {v['lower_s']:.1f}; whole train's trace {r['train']['trace_s']:.1f})")
         line += f"; {traces['n']} trace in {a.epochs} epochs"
         print(line, flush=True)
         parts.append(line)

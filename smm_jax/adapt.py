@@ -54,10 +54,13 @@ def graft(ts, trained, z_logits, key):
     """A fresh trainer state ``ts`` carrying ``trained``'s SAC, discriminator and historical
     policies, with p(z) = softmax(``z_logits``) and the first episodes' skills redrawn from it (the
     fresh state drew them from the uniform p(z))."""
+    from smm_jax.train import tied_state  # noqa: PLC0415
+
     ts = ts.replace(sac=trained.sac, disc=trained.disc, disc_opt=trained.disc_opt,
                     history=trained.history, history_count=trained.history_count,
                     z_logits=jnp.asarray(z_logits, jnp.float32))
-    return ts.replace(z=jax.random.categorical(jax.random.fold_in(key, 1), ts.z_logits, shape=ts.z.shape))
+    ts = ts.replace(z=jax.random.categorical(jax.random.fold_in(key, 1), ts.z_logits, shape=ts.z.shape))
+    return tied_state(ts, key)   # batched from the start under vmap over keys (goals, seeds)
 
 
 def first_success(goal_hits, episodes: int):

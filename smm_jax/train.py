@@ -99,15 +99,31 @@ def log_d_of(logits, z):
     return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
 
 
-def summed_scan(body, carry, zeros, xs=None, length=None):
+def tied(tree, *refs):
+    """``tree`` with the same values, each leaf made to depend on ``refs``' leaves (``where(p, x, x)``,
+    which XLA folds away). Under a ``vmap`` over a seed key or a swept config leaf among ``refs``,
+    every leaf of ``tree`` is then batched from the start. ``lax.scan``'s batching rule finds the
+    batched carries by a fixpoint instead, batching the body once per pass, and nested scans
+    multiply the passes: ``jax.vmap(train)`` of a point_star trainer batched its step scan's body
+    ~12 times (trace 12 s; unbatched 3 s)."""
+    p = jnp.zeros((), bool)
+    for r in jax.tree.leaves(refs):
+        p = p | jnp.any(jnp.ravel(_raw_key(jnp.asarray(r)))[:1] == 0)
+    return jax.tree.map(lambda x: jnp.where(p, x, x), tree)
+
+
+def summed_scan(body, carry, zeros, xs=None, length=None, like=None):
     """``lax.scan`` of ``body(carry, x) -> (carry, metrics)``, returning ``(carry, the metrics summed
     over the steps)``; ``zeros`` is the metrics pytree at zero. The sum is kept in the scan's carry
     as one flat vector (``ravel_pytree``): one fused add per step, where a sum per metric leaf is
     one small kernel each on a GPU (the loop is kernel-bound there: 1.03x for the 8-seed
     million-step run on an H100, ``benchmarks/README.md``), and where stacked outputs
     would add a dynamic-update-slice per metric per step and the reductions after. Integer
-    metrics (counts) ride along as float32: exact below 2**24."""
+    metrics (counts) ride along as float32: exact below 2**24. ``like`` (optional): an array that is
+    batched under vmap where the sums will be (the state's key): the sums are ``tied`` to it."""
     flat0, unravel = ravel_pytree(zeros)
+    if like is not None:
+        flat0 = tied(flat0, like)
 
     def f(c, x):
         c, total = c
@@ -312,7 +328,7 @@ def make_train(cfg: config_lib.Config, env=None):
         # Every update's batch rows in one draw (the replay does not change during the updates):
         # on a GPU each random draw inside the loop is a few small kernels per update.
         idx = replay.rows(ts.buffer, k_rows, (U, B))
-        ts, total = summed_scan(update, ts, zeros, (idx, jax.random.split(key, U)))
+        ts, total = summed_scan(update, ts, zeros, (idx, jax.random.split(key, U)), like=key)
         return ts, jax.tree.map(lambda v: v / U, total)
 
     def step(ts: TrainState):
@@ -347,12 +363,12 @@ def make_train(cfg: config_lib.Config, env=None):
             visits=histogram.init(K, grid), buffer=replay.init(example, capacity), history=history,
             history_count=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32),
             epoch=jnp.zeros((), jnp.int32), rng=k_rest)
-        return ts
+        return tied_state(ts, key, cfg)
 
     def epoch(ts: TrainState):
         """``steps_per_epoch`` env steps with updates; returns the new state and the epoch's metrics."""
         zeros = (no_env_metrics(), no_updates(ts)[1], jnp.zeros((), jnp.int32))
-        ts, (em, um, n_learned) = summed_scan(lambda ts, _: step(ts), ts, zeros, None, steps_per_epoch)
+        ts, (em, um, n_learned) = summed_scan(lambda ts, _: step(ts), ts, zeros, None, steps_per_epoch, ts.rng)
         episodes = em["episodes"]
         # update metrics average over the steps that did update
         metrics = {k: v / jnp.maximum(n_learned, 1) for k, v in um.items()}
@@ -393,6 +409,13 @@ def _counters(ts: TrainState) -> dict:
 def _with_counters(ts: TrainState, c: dict) -> TrainState:
     return ts.replace(env_steps=c["env_steps"], epoch=c["epoch"], history_count=c["history_count"],
                       buffer=ts.buffer.replace(ptr=c["ptr"], size=c["size"]))
+
+
+def tied_state(ts: TrainState, *refs) -> TrainState:
+    """``ts`` with every leaf but its counters ``tied`` to ``refs`` (the key and the config): under
+    vmap over seeds or swept config leaves, the state is batched from the start, as vmap_epoch's
+    is, and the counters stay unbatched (they decide the learning cond)."""
+    return _with_counters(tied(ts, *refs), _counters(ts))
 
 
 def vmap_epoch(epoch):

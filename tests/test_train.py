@@ -93,6 +93,32 @@ def test_vmap_over_seeds_equals_each_seed_alone(tiny_runs):
     assert not np.allclose(alone[0]["critic_loss"], alone[1]["critic_loss"])  # seeds differ
 
 
+def test_vmapped_init_is_batched_from_the_start_but_its_counters():
+    """Under vmap over seeds (and over a swept config leaf), train.init's state is batched in every
+    leaf but the counters, as vmap_epoch's is: scan's batching rule then needs no fixpoint passes
+    to find its batched carries (each pass batches the scan's whole body again; nested, they
+    multiply). On the state as built, the zeros (replay, Adam moments, visits) were unbatched."""
+    from jax._src.interpreters.batching import BatchTracer
+    from smm_jax.train import _counters
+
+    cfg = override(default_config("two_state"), TINY)
+    env = envs.make("two_state")
+    keys = jax.random.split(jax.random.key(0), 2)
+    seen = {}
+
+    def look(ts, tag):
+        seen[tag] = ([isinstance(x, BatchTracer) for x in jax.tree.leaves(_counters(ts))],
+                     [isinstance(x, BatchTracer) for x in jax.tree.leaves(ts)])
+        return 0
+
+    jax.eval_shape(jax.vmap(lambda k: look(make_train(cfg, env).init(k), "seeds")), keys)
+    lrs = stack(cfg, {"sac.learning_rate": [1e-3, 5e-3]})
+    jax.eval_shape(jax.vmap(lambda c: look(make_train(c, env).init(keys[0]), "lr")), lrs)
+    for tag, (counters, leaves) in seen.items():
+        assert not any(counters), tag
+        assert sum(leaves) == len(leaves) - len(counters), (tag, sum(leaves), len(leaves))
+
+
 def test_same_seed_is_bitwise_deterministic(tiny, tiny_runs):
     _, train = tiny
     again = jax.jit(train)(jax.random.split(jax.random.key(0), 2)[0])[1]

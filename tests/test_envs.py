@@ -145,6 +145,7 @@ def test_point_determinism(point):
     assert not np.allclose(a, c)
 
 
+@pytest.mark.parametrize("point", [3], indirect=True)   # the option is the same at any hall count
 def test_point_dense_jacobian_same_physics(point):
     """jacobian="dense" (MuJoCo's default; ours is "sparse"): the same trajectories in free space;
     at the walls the one-iteration contact solve takes a different float path (differences ~1e-3
@@ -267,18 +268,17 @@ def test_reset_without_forward_steps_as_brax_init(name):
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
     acts = jax.random.uniform(jax.random.PRNGKey(4), (2, 4, env.action_size), minval=-1, maxval=1)
 
-    def roll(init):
+    def reset_with(init):
         env.pipeline_init = init
         try:
-            @jax.jit
-            def f(keys, acts):
-                s0 = jax.vmap(env.reset)(keys)
-                return s0, jax.lax.scan(lambda s, a: (jax.vmap(env.step)(s, a), None), s0, acts)[0]
-            return f(keys, acts)
+            return jax.jit(jax.vmap(env.reset))(keys)
         finally:
             del env.pipeline_init
-    ours0, ours = roll(env.pipeline_init)
-    brax0, brax = roll(lambda *a, **k: PipelineEnv.pipeline_init(env, *a, **k))
+
+    # one compiled step program for both starts (the two resets' states have one structure)
+    steps = jax.jit(lambda s0, acts: jax.lax.scan(lambda s, a: (jax.vmap(env.step)(s, a), None), s0, acts)[0])
+    ours0, brax0 = reset_with(env.pipeline_init), reset_with(lambda *a, **k: PipelineEnv.pipeline_init(env, *a, **k))
+    ours, brax = steps(ours0, acts), steps(brax0, acts)
     assert jax.tree.structure(ours0) == jax.tree.structure(brax0)
     for a, b in [(ours0.obs, brax0.obs), (ours0.pipeline_state.x.pos, brax0.pipeline_state.x.pos),
                  (ours0.pipeline_state.xd.vel, brax0.pipeline_state.xd.vel)]:

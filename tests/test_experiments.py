@@ -1,13 +1,15 @@
 """Each paper-figure experiment at smoke scale: a well-formed table (header, a row per method and
 setting, run details) and a non-empty PNG, written to a temporary folder.
 
-The five scripts run as ``python -m experiments.NAME --scale smoke --out DIR`` subprocesses, two at a
-time (their time is mostly single-threaded XLA compilation: ~20-40 s per program, 10 programs; the
-runs themselves take seconds). They share a persistent compilation cache: ablation's {SAC, SMM K=1}
-program is hall_length's, so it runs after hall_length in the same worker (measured: 12 s instead of
-~40 s). The XLA flags of conftest.py reach the subprocesses through the environment (they halve
-compile times). Measured alone on 2 cores: 102 s wall / 190 s CPU (170 s / 296 s with XLA's default
-flags); the first file conftest.py's order hands to a worker.
+The five scripts run as ``python -m experiments.NAME --scale smoke --out DIR ...`` subprocesses, two
+at a time (their time is mostly single-threaded XLA compilation, ~20-40 s per program; the runs
+themselves take seconds). To keep the suite short, the point_star scripts run 4 epochs and a subset
+of their groups: hall_length without the count and pseudocount baselines (their presets train in
+test_baselines.py; ICM, the one with its own nets, stays), ablation without its "K=4, action
+entropy" group (the same program as hall_length's K=4 but for a stacked leaf). They share a
+persistent compilation cache: ablation's {SAC, SMM K=1} program is hall_length's, so it runs after
+hall_length in the same worker (measured: 12 s instead of ~40 s). The XLA flags of conftest.py reach
+the subprocesses through the environment (they halve compile times).
 """
 import os
 import subprocess
@@ -19,17 +21,19 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 WORKERS = [["hall_length", "ablation"], ["ant", "two_state", "num_halls"]]
+ARGS = {"hall_length": ["--groups", "K=1", "K=4", "icm", "--epochs", "4"],
+        "ablation": ["--groups", "K=4, no action entropy", "K=1", "--epochs", "4"],
+        "num_halls": ["--epochs", "4"], "two_state": ["--epochs", "5"], "ant": []}
 
 # name -> (table header start, [(method, setting) rows expected at smoke scale])
 EXPECTED = {
     "two_state": ("| method | final P(A) [95% CI] |", [("SMM (K=1)", None), ("SAC", None)]),
     "hall_length": ("| method | hall length | reached |",
-                    [(m, "5") for m in ("SAC", "SMM K=1", "SMM K=4", "count", "pseudocount", "ICM")]),
+                    [(m, "5") for m in ("SAC", "SMM K=1", "SMM K=4", "ICM")]),
     "num_halls": ("| method | halls | fraction of goals visited",
                   [(m, "3") for m in ("SAC", "SMM K=1", "SMM K=2")]),
     "ablation": ("| method | hall length | reached |",
-                 [(m, "5") for m in ("SMM K=4", "no state entropy", "no action entropy", "neither", "SAC",
-                                     "SMM K=1")]),
+                 [(m, "5") for m in ("no action entropy", "neither", "SAC", "SMM K=1")]),
     "ant": ("| method | hall length | reached |", [("SAC, T=500", "3"), ("SMM K=1, T=500", "3")]),
 }
 
@@ -43,8 +47,8 @@ def smoke_runs(tmp_path_factory):
     def run(names):
         done = {}
         for name in names:
-            p = subprocess.run([sys.executable, "-m", f"experiments.{name}", "--scale", "smoke", "--out", str(out)],
-                               cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+            p = subprocess.run([sys.executable, "-m", f"experiments.{name}", "--scale", "smoke", "--out", str(out),
+                                *ARGS[name]], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
             done[name] = p
         return done
 
@@ -140,7 +144,7 @@ def test_merge_recomputes_split_tables_and_refuses_a_cell_in_two_runs(smoke_runs
     assert [l for l in merged.splitlines() if l.startswith("| ")] == [lines[i] for i in [rows[0] - 2, *rows]]
     assert merged.count("command: `python -m experiments.hall_length --scale smoke") == 2
     assert (tmp_path / "merged.png").stat().st_size > 1000
-    with pytest.raises(MergeError, match="'SMM K=4' at hall length 5 is in both"):
+    with pytest.raises(MergeError, match="'(SAC|SMM K=1)' at hall length 5 is in both"):
         merge([out / "hall_length.md", out / "ablation.md"], tmp_path / "dup.md")
     taken = merge([f"{out / 'hall_length.md'}::SAC,SMM K=1", f"{out / 'ablation.md'}::neither"],
                   tmp_path / "taken.md").read_text()

@@ -1,8 +1,9 @@
 """fetch_table: physics (rest, push, pick), options, reward, goal mode, jit/vmap, trainer and Fig. 2c smoke.
 
 The env tests share one jitted step (measured: 21 tests in 38 s on 2 shared cores). The Fig. 2c
-smoke trains SAC and SMM K=4 (VAE density) on fetch_table through make_train and fine-tunes both:
-two programs, most of their time is compilation.
+smoke trains SMM K=4 (VAE density) on fetch_table through make_train and fine-tunes it on 3 goals:
+one program (~80 s of compilation on 2 cores; SAC's, the same size, is left out: SAC's K = 1 path
+trains in the point_star experiments and fetch_coverage's smoke).
 """
 import jax
 import jax.numpy as jnp
@@ -127,15 +128,14 @@ def test_jit_vmap_and_traced_goals():
 def test_fig2c_smoke_experiment(tmp_path):
     from experiments import fetch_goals
 
-    md = fetch_goals.main(["--scale", "smoke", "--out", str(tmp_path)]).read_text()
+    md = fetch_goals.main(["--scale", "smoke", "--groups", "SMM K=4", "--out", str(tmp_path)]).read_text()
     assert "PARTIAL" not in md
-    for row in ("| SAC |", "| SMM K=4 |"):     # smoke trains SAC and SMM K=4 (VAE q) through make_train
-        assert row in md
+    assert "| SMM K=4 |" in md and "| SAC |" not in md
     assert "found ≤ 4 ep" in md
     for png in ("fetch_goals.png", "fetch_goals_scatter.png"):
         assert (tmp_path / png).stat().st_size > 1000
     raw = fetch_goals.load_raw(tmp_path / fetch_goals.RAW)     # per-seed arrays: tables merge from them
-    assert list(raw) == ["SAC", "SMM K=4"] and raw["SAC"]["first"].shape == (1, 3)
+    assert list(raw) == ["SMM K=4"] and raw["SMM K=4"]["first"].shape == (1, 3)
     for row in fetch_goals.table_rows(raw, [4]):
         assert "| " + " | ".join(map(str, row[:2])) + " |" in md
 

@@ -208,13 +208,13 @@ def test_benchmark_unroll_substeps_keeps_the_physics():
     a = jnp.array([0.7, -0.4])
 
     def run(env):
-        s = env.reset(jax.random.key(0))
+        s, step = jax.jit(env.reset)(jax.random.key(0)), jax.jit(env.step)
         for _ in range(3):
-            s = jax.jit(env.step)(s, a)
+            s = step(s, a)
         return s.obs
 
     np.testing.assert_allclose(np.asarray(run(unrolled)), np.asarray(run(plain)), rtol=1e-6, atol=1e-7)
-    s = plain.reset(jax.random.key(0))
+    s = jax.eval_shape(plain.reset, jax.random.key(0))
     tag = f"unroll={plain._n_frames}"     # the substep scan, unrolled in one and not the other
     assert tag in str(jax.make_jaxpr(unrolled.step)(s, a)) and tag not in str(jax.make_jaxpr(plain.step)(s, a))
 

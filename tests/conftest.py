@@ -25,8 +25,8 @@ os.environ["XLA_FLAGS"] = _flags
 # whole files to its two workers in this order (pyproject: --no-loadscope-reorder; its default order
 # is by number of tests, which queued the heaviest files last): longest first, so the small files
 # fill the gaps at the end instead of a heavy one starting last. A file not listed here runs first.
-HEAVIEST_FIRST = ("test_experiments.py",          # ~100 s wall, ~190 s CPU (5 smoke experiments)
-                  "test_fetch.py",                # ~95 s (Fig. 2c smoke: two MJX programs, ~70 s)
+HEAVIEST_FIRST = ("test_experiments.py",          # ~140 s wall, ~250 s CPU (5 smoke experiments)
+                  "test_fetch.py",                # ~95 s (Fig. 2c smoke: one MJX program, ~80 s)
                   "test_envs.py",                 # ~80 s (brax's SAC ~30 s)
                   "test_point_star_learning.py",  # ~70 s
                   "test_train.py",                # ~50 s

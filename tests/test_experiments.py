@@ -4,12 +4,13 @@ setting, run details) and a non-empty PNG, written to a temporary folder.
 The five scripts run as ``python -m experiments.NAME --scale smoke --out DIR ...`` subprocesses, two
 at a time (their time is mostly single-threaded XLA compilation, ~20-40 s per program; the runs
 themselves take seconds). To keep the suite short, the point_star scripts run 4 epochs and a subset
-of their groups: hall_length without the count and pseudocount baselines (their presets train in
-test_baselines.py; ICM, the one with its own nets, stays), ablation without its "K=4, action
-entropy" group (the same program as hall_length's K=4 but for a stacked leaf). They share a
-persistent compilation cache: ablation's {SAC, SMM K=1} program is hall_length's, so it runs after
-hall_length in the same worker (measured: 12 s instead of ~40 s). The XLA flags of conftest.py reach
-the subprocesses through the environment (they halve compile times).
+of their groups, six programs in all: hall_length {SAC, SMM K=1} and ICM (the count and pseudocount
+presets train in test_baselines.py; ICM is the one with its own nets), ablation without its "K=4,
+action entropy" group (a mixture with action entropy trains in num_halls), num_halls at K=2 only
+(its K=1 group is hall_length's but for goal_probs). They share a persistent compilation cache:
+ablation's {SAC, SMM K=1} program is hall_length's, so it runs after hall_length in the same worker
+(measured: 12 s instead of ~40 s). The XLA flags of conftest.py reach the subprocesses through the
+environment (they halve compile times). Alone on 2 cores (session 17): 140 s wall, 248 s CPU.
 """
 import os
 import subprocess
@@ -21,17 +22,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 WORKERS = [["hall_length", "ablation"], ["ant", "two_state", "num_halls"]]
-ARGS = {"hall_length": ["--groups", "K=1", "K=4", "icm", "--epochs", "4"],
+ARGS = {"hall_length": ["--groups", "K=1", "icm", "--epochs", "4"],
         "ablation": ["--groups", "K=4, no action entropy", "K=1", "--epochs", "4"],
-        "num_halls": ["--epochs", "4"], "two_state": ["--epochs", "5"], "ant": []}
+        "num_halls": ["--groups", "K=2", "--epochs", "4"], "two_state": ["--epochs", "5"], "ant": []}
 
 # name -> (table header start, [(method, setting) rows expected at smoke scale])
 EXPECTED = {
     "two_state": ("| method | final P(A) [95% CI] |", [("SMM (K=1)", None), ("SAC", None)]),
     "hall_length": ("| method | hall length | reached |",
-                    [(m, "5") for m in ("SAC", "SMM K=1", "SMM K=4", "ICM")]),
+                    [(m, "5") for m in ("SAC", "SMM K=1", "ICM")]),
     "num_halls": ("| method | halls | fraction of goals visited",
-                  [(m, "3") for m in ("SAC", "SMM K=1", "SMM K=2")]),
+                  [("SMM K=2", "3")]),
     "ablation": ("| method | hall length | reached |",
                  [(m, "5") for m in ("no action entropy", "neither", "SAC", "SMM K=1")]),
     "ant": ("| method | hall length | reached |", [("SAC, T=500", "3"), ("SMM K=1, T=500", "3")]),

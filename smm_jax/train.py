@@ -104,8 +104,8 @@ def tied(tree, *refs):
     which XLA folds away). Under a ``vmap`` over a seed key or a swept config leaf among ``refs``,
     every leaf of ``tree`` is then batched from the start. ``lax.scan``'s batching rule finds the
     batched carries by a fixpoint instead, batching the body once per pass, and nested scans
-    multiply the passes: ``jax.vmap(train)`` of a point_star trainer batched its step scan's body
-    ~12 times (trace 12 s; unbatched 3 s)."""
+    multiply the passes (the trainer's state zeros took them there: ``jax.vmap(train)`` over 2
+    seeds of point_star's default config traced in 10.5 s, now 8.4 s; unbatched 3.1 s)."""
     p = jnp.zeros((), bool)
     for r in jax.tree.leaves(refs):
         p = p | jnp.any(jnp.ravel(_raw_key(jnp.asarray(r)))[:1] == 0)

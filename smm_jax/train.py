@@ -100,15 +100,19 @@ def log_d_of(logits, z):
 
 
 def tied(tree, *refs):
-    """``tree`` with the same values, each leaf made to depend on ``refs``' leaves (``where(p, x, x)``,
-    which XLA folds away). Under a ``vmap`` over a seed key or a swept config leaf among ``refs``,
+    """``tree`` with the same values, each leaf made to depend on ``refs``' traced leaves
+    (``where(p, x, x)``; XLA folds it in an unbatched program, and with no traced ref it is not
+    emitted at all). Under a ``vmap`` over a seed key or a swept config leaf among ``refs``,
     every leaf of ``tree`` is then batched from the start. ``lax.scan``'s batching rule finds the
     batched carries by a fixpoint instead, batching the body once per pass, and nested scans
     multiply the passes (the trainer's state zeros took them there: ``jax.vmap(train)`` over 2
     seeds of point_star's default config traced in 10.5 s, now 8.4 s; unbatched 3.1 s)."""
+    traced = [r for r in jax.tree.leaves(refs) if not config_lib._concrete(r)]
+    if not traced:
+        return tree
     p = jnp.zeros((), bool)
-    for r in jax.tree.leaves(refs):
-        p = p | jnp.any(jnp.ravel(_raw_key(jnp.asarray(r)))[:1] == 0)
+    for r in traced:
+        p = p | jnp.any(jnp.ravel(_raw_key(r))[:1] == 0)
     return jax.tree.map(lambda x: jnp.where(p, x, x), tree)
 
 
@@ -368,7 +372,8 @@ def make_train(cfg: config_lib.Config, env=None):
     def epoch(ts: TrainState):
         """``steps_per_epoch`` env steps with updates; returns the new state and the epoch's metrics."""
         zeros = (no_env_metrics(), no_updates(ts)[1], jnp.zeros((), jnp.int32))
-        ts, (em, um, n_learned) = summed_scan(lambda ts, _: step(ts), ts, zeros, None, steps_per_epoch, ts.rng)
+        ts, (em, um, n_learned) = summed_scan(lambda ts, _: step(ts), ts, zeros, None, steps_per_epoch,
+                                              like=ts.rng)
         episodes = em["episodes"]
         # update metrics average over the steps that did update
         metrics = {k: v / jnp.maximum(n_learned, 1) for k, v in um.items()}

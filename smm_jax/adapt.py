@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from smm_jax import config as config_lib
+from smm_jax.train import make_train, tied_state
 
 
 def pz_posterior(successes, trials, prior_logits=None):
@@ -54,8 +55,6 @@ def graft(ts, trained, z_logits, key):
     """A fresh trainer state ``ts`` carrying ``trained``'s SAC, discriminator and historical
     policies, with p(z) = softmax(``z_logits``) and the first episodes' skills redrawn from it (the
     fresh state drew them from the uniform p(z))."""
-    from smm_jax.train import tied_state  # noqa: PLC0415
-
     ts = ts.replace(sac=trained.sac, disc=trained.disc, disc_opt=trained.disc_opt,
                     history=trained.history, history_count=trained.history_count,
                     z_logits=jnp.asarray(z_logits, jnp.float32))
@@ -76,8 +75,6 @@ def make_finetune(cfg: config_lib.Config, goal: int, episodes: int, num_envs: in
     ``trained`` is a TrainState of ``cfg``'s trainer; ``first_success`` is the number of episodes
     (per env) run until goal ``goal`` was first entered (1 = in the first episode), or
     ``episodes + 1`` if it never was within the budget."""
-    from smm_jax.train import make_train  # noqa: PLC0415
-
     ft_cfg = finetune_config(cfg, goal, episodes, num_envs)
     train = make_train(ft_cfg)
 

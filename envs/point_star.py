@@ -1,136 +1,157 @@
-"""The paper's 2-D point mass in the star maze (App. D), as an MJX brax env.
+"""The paper's 2-D point mass in the star maze (App. D.1), as a brax env.
 
-Physics (generated MJCF, ``PointStar(...).xml``): a sphere of radius 0.1 and mass 1 on x/y slide
-joints, joint damping 10 (so dv/dt = -10 v, as the reference's Box2D linearDamping 10), and a motor of
-gear ``force`` on each axis, actions in [-1, 1]; no gravity, no floor. Env step dt = 0.01 s.
+Two physics, one option:
 
-Speed: the reference point (Box2D, mass 3e-4) reaches ~318 m/s, which MJX could not hold with walls
-(no continuous collision detection). We choose a **slower top speed** and also substep: terminal
-speed = force / damping = 20 m/s per axis with the default force 200 (28 m/s diagonally), i.e. at
-most 0.28 m per env step and 0.07 m per physics substep (n_frames=4, timestep 0.0025), far below
-wall thickness (0.5) + radius (0.1); the constructor refuses settings whose per-substep move exceeds
-that. A constant full push along a hall's axis reaches that hall's goal (11.5 m out at hall_length
-10) at step ~64 of 100, so the task is solvable in one episode, while uniform random actions (a
-random walk of ~0.1 m per step) leave ~93% of agents in the central region after 100 steps.
-Walls (measured, 256 envs x 300 steps of constant pushes in all directions): the point's centre
-never crosses a wall face by more than 0.026 (n_frames=2: 0.06-0.12, soft contacts stopping a
-28 m/s impact; worst at hall-end corners), and never by more than 0 under random actions.
-Contacts: only agent-vs-wall pairs exist (walls are world geoms: contype 0 / conaffinity 1, the agent
-contype 1 / conaffinity 0), frictionless (condim 1), solref timeconst = 2 * timestep; Newton solver
-with 1 iteration and 4 line-search iterations (more iterations did not reduce penetration).
-``jacobian="sparse"`` (MuJoCo's option; our default) factors the 2x2 mass matrix without a dense
-Cholesky: raw env steps/s 1.31-1.53x "dense" on an H100 (N = 16..16384, benchmarks/RESULTS.md),
-1.0-1.1x on 2 CPU cores. The same trajectories as "dense" in free space; at walls the contact
-solve's float path differs (~1e-3 at impact) and walls hold as well (tests/test_envs.py). The
-result tables name their commit; those made before "sparse" became the default used "dense"
-(``--set env.jacobian=dense`` reproduces them).
+* ``dynamics="box2d"`` (default): the authors' released StarEnv (``rlkit/envs/star_env.py``): a
+  Box2D circle of mass ~3.1e-4 with linear damping 10, pushed by a force of ``action`` newtons, in
+  the released maze layout (``Star(layout="released")``), reset at the origin. Box2D's step is
+  reproduced in pure JAX (``envs.box2d_point``), with swept collision so that the walls hold at the
+  point's top speed of 2 m per step. Uniform random actions reach a hall-10 goal in about a quarter
+  of 100-step episodes, as in the released env.
+* ``dynamics="mjx"``: the earlier MuJoCo (MJX) point, slowed down to 20 m/s so that discrete
+  contacts hold the walls (``envs.point_mjx``); kept to reproduce tables made with it.
+
+Options that only one physics has (``n_frames``, ``iterations``, ``ls_iterations``, ``jacobian`` for
+MJX; ``restitution``, ``friction`` for Box2D) are refused for the other; ``None`` means that
+physics' default. ``force`` scales the action (1 N per unit for Box2D, as released; 200 for MJX).
 
 Observation: xy (+ xy velocity if obs_velocity). Reward: star.r_goal(xy). done is always 0 (episodes
-end by time limit through brax's EpisodeWrapper). Metrics: goal, x, y, hall (scalars).
+end by time limit, 100 steps as in the paper, through brax's EpisodeWrapper or the trainer).
+Metrics: goal, x, y, hall (scalars).
 """
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import mujoco
-from brax.envs.base import State
-from brax.io import mjcf
+from brax.envs.base import Env, State
+from flax import struct
 
 import envs as _envs
+from envs import box2d_point
 from envs.star import Star
-from envs.star_env import StarPipelineEnv, check_jacobian
 
 NAME = "point_star"
+DYNAMICS = ("box2d", "mjx")
+_MJX_ONLY = ("n_frames", "iterations", "ls_iterations", "jacobian")
+_BOX2D_ONLY = ("restitution", "friction")
 
 
-def _is_num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+@struct.dataclass
+class PointState:
+    """The pipeline state of the Box2D point: centre xy and velocity."""
+    x: jax.Array
+    v: jax.Array
 
 
-def _is_int(v, lo) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool) and v >= lo
+def _num(v, lo=0.0, hi=float("inf")) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and lo <= v <= hi
 
 
-def star_xml(star: Star, radius: float, mass: float, damping: float, force: float, timestep: float,
-             iterations: int, ls_iterations: int, jacobian: str = "sparse") -> str:
-    """MJCF of the point in ``star``'s walls."""
-    walls = "\n".join(
-        f'    <geom name="wall{k}" type="box" pos="{c[0]:.6f} {c[1]:.6f} 0" size="{h[0]:.6f} {h[1]:.6f} 0.5" '
-        f'euler="0 0 {a:.8f}" contype="0" conaffinity="1" condim="1" solref="{2 * timestep} 1" solimp="0.95 0.99 0.001" rgba="0.3 0.3 0.3 1"/>'
-        for k, (c, h, a) in enumerate(star.walls()))
-    return f"""<mujoco model="{NAME}">
-  <compiler angle="radian"/>
-  <option timestep="{timestep}" gravity="0 0 0" iterations="{iterations}" ls_iterations="{ls_iterations}" jacobian="{jacobian}"/>
-  <worldbody>
-{walls}
-    <body name="agent" pos="0 0 0">
-      <joint name="x" type="slide" axis="1 0 0" damping="{damping}" limited="false"/>
-      <joint name="y" type="slide" axis="0 1 0" damping="{damping}" limited="false"/>
-      <geom name="agent" type="sphere" size="{radius}" mass="{mass}" contype="1" conaffinity="0" condim="1"/>
-    </body>
-  </worldbody>
-  <actuator>
-    <motor joint="x" gear="{force}" ctrllimited="true" ctrlrange="-1 1"/>
-    <motor joint="y" gear="{force}" ctrllimited="true" ctrlrange="-1 1"/>
-  </actuator>
-</mujoco>"""
-
-
-class PointStar(StarPipelineEnv):
+class PointStar(Env):
     """Point mass in the star maze; see the module docstring."""
 
-    radius = 0.1
+    radius = box2d_point.RADIUS
 
     def __init__(self, num_halls: int = 3, hall_length: float = 10.0, goal_probs=None,
-                 episode_length: int = 100, obs_velocity: bool = False, force: float = 200.0,
-                 damping: float = 10.0, mass: float = 1.0, n_frames: int = 4, dt: float = 0.01,
-                 iterations: int = 1, ls_iterations: int = 4, reset_noise: float = 0.05,
-                 jacobian: str = "sparse"):
+                 episode_length: int = 100, obs_velocity: bool = False, dynamics: str = "box2d",
+                 reset_noise: float | None = None, force: float | None = None, damping: float | None = None,
+                 mass: float | None = None, dt: float | None = None, restitution: float | None = None,
+                 friction: float | None = None, n_frames: int | None = None, iterations: int | None = None,
+                 ls_iterations: int | None = None, jacobian: str | None = None):
         c = _envs.check
-        c(NAME, "num_halls", _is_int(num_halls, 3), "an integer >= 3")
-        c(NAME, "hall_length", _is_num(hall_length) and hall_length > 0, "a positive number")
-        c(NAME, "episode_length", _is_int(episode_length, 1), "an integer >= 1")
-        c(NAME, "obs_velocity", isinstance(obs_velocity, bool), "True or False")
-        for f, v in (("force", force), ("damping", damping), ("mass", mass), ("dt", dt)):
-            c(NAME, f, _is_num(v) and v > 0, "a positive number")
-        c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
-        c(NAME, "iterations", _is_int(iterations, 1), "an integer >= 1")
-        c(NAME, "ls_iterations", _is_int(ls_iterations, 1), "an integer >= 1")
-        check_jacobian(NAME, jacobian)
-        c(NAME, "reset_noise", _is_num(reset_noise) and 0 <= reset_noise <= 0.5, "a number in [0, 0.5]")
-        self.star = Star(num_halls=num_halls, hall_length=float(hall_length), goal_probs=goal_probs, name=NAME)
-        # Largest move per physics substep must stay below wall thickness + radius (no CCD in MJX).
-        step_max = (force / damping) * (2 ** 0.5) * dt / n_frames
-        c(NAME, "force", step_max < self.star.wall_thickness + self.radius,
-          f"such that force/damping*sqrt(2)*dt/n_frames < {self.star.wall_thickness + self.radius} "
-          f"(wall thickness + radius; got {step_max:.3g}): raise n_frames or lower force")
-        self.xml = star_xml(self.star, self.radius, mass, damping, force, dt / n_frames, iterations, ls_iterations,
-                            jacobian)
-        sys = mjcf.loads(self.xml)
-        sys = sys.tree_replace({"opt.solver": mujoco.mjtSolver.mjSOL_NEWTON})
-        super().__init__(sys=sys, backend="mjx", n_frames=n_frames)
+        c(NAME, "dynamics", dynamics in DYNAMICS, " or ".join(map(repr, DYNAMICS)))
+        given = {k: v for k, v in dict(reset_noise=reset_noise, force=force, damping=damping, mass=mass, dt=dt,
+                                       restitution=restitution, friction=friction, n_frames=n_frames,
+                                       iterations=iterations, ls_iterations=ls_iterations,
+                                       jacobian=jacobian).items() if v is not None}
+        other = _MJX_ONLY if dynamics == "box2d" else _BOX2D_ONLY
+        for k in other:
+            c(NAME, k, k not in given, f"left unset with dynamics={dynamics!r} (it applies to "
+              f"dynamics={'mjx' if dynamics == 'box2d' else 'box2d'!r} only)")
+        self.dynamics = dynamics
+        if dynamics == "mjx":
+            from envs.point_mjx import PointStarMJX  # noqa: PLC0415 (MJX model built only when asked for)
+
+            self._mjx = PointStarMJX(num_halls=num_halls, hall_length=hall_length, goal_probs=goal_probs,
+                                     episode_length=episode_length, obs_velocity=obs_velocity, **given)
+            self.star, self.xml, self.sys = self._mjx.star, self._mjx.xml, self._mjx.sys
+            self.top_speed, self.dt = self._mjx.top_speed, self._mjx.dt
+        else:
+            self._mjx = None
+            self._check_box2d(num_halls, hall_length, episode_length, obs_velocity, given)
+            self.star = Star(num_halls=num_halls, hall_length=float(hall_length), goal_probs=goal_probs,
+                             end_cap=1.0, wall_thickness=0.5, layout="released", name=NAME)
+            d = box2d_point.Params()
+            self.params = box2d_point.Params(
+                mass=float(given.get("mass", d.mass)), damping=float(given.get("damping", d.damping)),
+                restitution=float(given.get("restitution", d.restitution)),
+                friction=float(given.get("friction", d.friction)), dt=float(given.get("dt", d.dt)))
+            self.force = float(given.get("force", 1.0))
+            self.dt = self.params.dt
+            self.top_speed = self.params.max_translation / self.params.dt
+            self.walls = box2d_point.Walls.of(self.star)
+            self._reset_noise = float(given.get("reset_noise", 0.0))
         self.num_goals = num_halls
         self.default_episode_length = episode_length
         self.obs_velocity = obs_velocity
         self.density_axes = (0, 1)
         xmin, xmax, ymin, ymax = self.star.bounds
         self.density_bounds = ((xmin, xmax), (ymin, ymax))
-        self.top_speed = force / damping
-        self._reset_noise = reset_noise
 
-    def _obs(self, ps):
-        if self.obs_velocity:
-            return jnp.concatenate([ps.q[:2], ps.qd[:2]])
-        return ps.q[:2]
+    @staticmethod
+    def _check_box2d(num_halls, hall_length, episode_length, obs_velocity, given):
+        c = _envs.check
+        c(NAME, "num_halls", isinstance(num_halls, int) and not isinstance(num_halls, bool) and num_halls >= 3,
+          "an integer >= 3")
+        c(NAME, "hall_length", _num(hall_length) and hall_length > 0, "a positive number")
+        c(NAME, "episode_length", isinstance(episode_length, int) and not isinstance(episode_length, bool)
+          and episode_length >= 1, "an integer >= 1")
+        c(NAME, "obs_velocity", isinstance(obs_velocity, bool), "True or False")
+        for f in ("force", "damping", "mass", "dt"):
+            if f in given:
+                c(NAME, f, _num(given[f]) and given[f] > 0, "a positive number")
+        for f in ("restitution", "friction"):
+            if f in given:
+                c(NAME, f, _num(given[f], 0.0, 1.0), "a number in [0, 1]")
+        if "reset_noise" in given:
+            c(NAME, "reset_noise", _num(given["reset_noise"], 0.0, 0.5), "a number in [0, 0.5]")
+
+    # ---- brax Env ---------------------------------------------------------------------------------
+    def _metrics(self, xy):
+        f = jnp.float32
+        return {"goal": self.star.goal_index(xy).astype(f), "x": xy[0], "y": xy[1],
+                "hall": self.star.hall_index(xy).astype(f)}
+
+    def _obs(self, ps: PointState):
+        return jnp.concatenate([ps.x, ps.v]) if self.obs_velocity else ps.x
 
     def reset(self, rng: jax.Array) -> State:
-        q = jax.random.uniform(rng, (2,), minval=-self._reset_noise, maxval=self._reset_noise)
-        ps = self.pipeline_init(q, jnp.zeros(2))
-        xy = ps.q[:2]
+        if self._mjx is not None:
+            return self._mjx.reset(rng)
+        n = self._reset_noise
+        ps = PointState(x=jax.random.uniform(rng, (2,), minval=-n, maxval=n), v=jnp.zeros(2))
         zero = jnp.zeros((), jnp.float32)
         return State(pipeline_state=ps, obs=self._obs(ps), reward=zero, done=zero,
-                     metrics=self._metrics(xy), info={})
+                     metrics=self._metrics(ps.x), info={})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        if self._mjx is not None:
+            return self._mjx.step(state, action)
+        ps = state.pipeline_state
+        force = self.force * jnp.clip(action, -1.0, 1.0)
+        x, v = box2d_point.step(self.walls, ps.x, ps.v, force, self.params)
+        ps = PointState(x=x, v=v)
+        return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=self.star.r_goal(x),
+                             done=jnp.zeros((), jnp.float32), metrics=dict(state.metrics, **self._metrics(x)))
 
     @property
     def observation_size(self) -> int:
         return 4 if self.obs_velocity else 2
+
+    @property
+    def action_size(self) -> int:
+        return 2
+
+    @property
+    def backend(self) -> str:
+        return "mjx" if self._mjx is not None else "jax"

@@ -1,13 +1,21 @@
 """The star maze of the paper's App. D, described once for both the point mass and the Ant.
 
 A central region of radius ``centre_radius`` with ``num_halls`` halls; hall i's axis points at angle
-2*pi*i/num_halls. Each hall is ``hall_width`` wide; its side walls start where they cross the central
-circle (the "mouth") and run out to distance ``centre_radius + hall_length`` along the axis, where an
-end cap closes it. Between adjacent mouths the central region is closed by a straight chord wall, so
-the free space is a convex 2*num_halls-gon (the centre) plus num_halls rectangles (the halls).
-Goal i sits on hall i's axis at distance ``centre_radius + hall_length - goal_radius`` (it touches the
-end cap); r_goal(xy) = goal_probs[i] inside goal i's radius, else 0 (uniform by default; a one-hot
-goal_probs is the paper's Fig. 2a "one goal hallway").
+2*pi*i/num_halls. Each hall is ``hall_width`` wide; its side walls start at the "mouth" and run out
+along the axis to the end cap that closes it. Between adjacent mouths the central region is closed by
+a straight chord wall, so the free space is a convex 2*num_halls-gon (the centre) plus num_halls
+rectangles (the halls). Two layouts place the mouth, the cap and the goal:
+
+* ``"released"``: the authors' released StarEnv (``rlkit/envs/star_env.py``): the side walls start
+  at distance ``centre_radius`` along the axis; the end cap is ``end_cap / 2`` thick and its inner
+  face lies at ``centre_radius + hall_length - end_cap / 2``; goal i is centred *on* that face (only
+  the half disc in front of it can be entered).
+* ``"inscribed"``: the mouths lie on the central circle (at ``sqrt(centre_radius^2 -
+  (hall_width/2)^2)``), the cap's inner face at ``centre_radius + hall_length``, and the goal's disc
+  lies inside the hall, touching the cap. The MJX point and the Ant use it.
+
+r_goal(xy) = goal_probs[i] inside goal i's radius, else 0 (uniform by default; a one-hot goal_probs
+is the paper's Fig. 2a "one goal hallway").
 
 Building (walls, goals, bounds, drawing) is numpy; the per-step functions (free, signed_distance,
 hall_index, goal_index, r_goal) are jnp and take ``xy`` of shape (..., 2).
@@ -23,13 +31,15 @@ import numpy as np
 
 import envs as _envs
 
+LAYOUTS = ("released", "inscribed")
+
 
 @dataclasses.dataclass(frozen=True)
 class Star:
     """Geometry of a star maze; see the module docstring.
 
-    ``end_cap`` is the thickness of the wall that closes each hall; ``wall_thickness`` that of the side
-    and chord walls (walls lie outside the free space, their inner faces are its boundary).
+    ``end_cap`` is the thickness of the wall that closes each hall (half of it in the released
+    layout, as there); ``wall_thickness`` that of the side and chord walls (walls lie outside the free space, their inner faces are its boundary).
     ``name`` only prefixes error messages.
     """
 
@@ -41,10 +51,12 @@ class Star:
     goal_radius: float = 0.5
     goal_probs: Sequence[float] | None = None
     wall_thickness: float = 0.5
+    layout: str = "inscribed"
     name: str = "star"
 
     def __post_init__(self):
         n, c = self.name, _envs.check
+        c(n, "layout", self.layout in LAYOUTS, " or ".join(map(repr, LAYOUTS)))
         c(n, "num_halls", isinstance(self.num_halls, (int, np.integer)) and not isinstance(self.num_halls, bool)
           and self.num_halls >= 3, "an integer >= 3")
         for f in ("hall_length", "hall_width", "centre_radius", "end_cap", "goal_radius", "wall_thickness"):
@@ -86,17 +98,27 @@ class Star:
 
     @property
     def mouth(self) -> float:
-        """Distance along a hall's axis where its side walls start (they meet the central circle)."""
+        """Distance along a hall's axis where its side walls start."""
+        if self.layout == "released":
+            return self.centre_radius
         return math.sqrt(self.centre_radius ** 2 - (self.hall_width / 2) ** 2)
+
+    @property
+    def cap_thickness(self) -> float:
+        return self.end_cap / 2 if self.layout == "released" else self.end_cap
 
     @property
     def hall_end(self) -> float:
         """Distance along the axis of each hall's end cap (inner face)."""
+        if self.layout == "released":
+            return self.centre_radius + self.hall_length - self.end_cap / 2
         return self.centre_radius + self.hall_length
 
     @property
     def goals(self) -> np.ndarray:
         """(num_halls, 2) goal centres."""
+        if self.layout == "released":
+            return self.axes * self.hall_end
         return self.axes * (self.hall_end - self.goal_radius)
 
     def _frame(self, i):
@@ -122,7 +144,7 @@ class Star:
         """Wall boxes as (centre xy, half-sizes (along, across), angle in radians), 4 per hall."""
         out = []
         for a, b, n, kind, ext in self._seg:
-            t = self.end_cap if kind == "end" else self.wall_thickness
+            t = self.cap_thickness if kind == "end" else self.wall_thickness
             d = b - a
             length = float(np.linalg.norm(d))
             centre = (a + b) / 2 + n * t / 2

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -12,9 +13,6 @@ from brax.envs import training as brax_training
 import envs
 from envs import two_state
 from envs.star import Star
-
-# Allowed crossing of a wall face by the point's centre (measured worst case 0.026; see point_star).
-WALL_TOL = 0.05
 
 
 # ---- geometry --------------------------------------------------------------------------------
@@ -68,15 +66,32 @@ def test_star_wall_boxes_cover_no_free_space(n):
         assert not bool(jnp.any(s.free(jnp.asarray(p @ rot.T + centre), 1e-4)))
 
 
+@pytest.mark.parametrize("n", [3, 5])
+def test_star_released_layout(n):
+    """rlkit's StarEnv: side walls from 2 m along each axis, the end cap's face at 2 + L - 0.5, the
+    goal centred on that face (half of its disc is inside the cap)."""
+    s = Star(num_halls=n, layout="released")
+    assert s.mouth == 2.0 and s.hall_end == pytest.approx(11.5)
+    np.testing.assert_allclose(np.linalg.norm(s.goals, axis=1), 11.5, atol=1e-9)
+    u = s.axes
+    v = np.stack([-u[:, 1], u[:, 0]], 1)
+    xy = jnp.asarray(np.stack([11.45 * u[0], 11.55 * u[0], 2.05 * u[0] + 0.45 * v[0], 3.0 * u[0] + 0.6 * v[0]]))
+    np.testing.assert_array_equal(np.asarray(s.free(xy)), [True, False, True, False])
+    assert int(s.goal_index(jnp.asarray(11.05 * u[1]))) == 1 and int(s.goal_index(jnp.asarray(10.95 * u[1]))) == -1
+    with pytest.raises(envs.EnvError, match="'layout' must be 'released' or 'inscribed'"):
+        Star(layout="rlkit")
+
+
 def test_star_one_goal_hallway():
     s = Star(goal_probs=(0.0, 1.0, 0.0))
     np.testing.assert_allclose(np.asarray(s.r_goal(jnp.asarray(s.goals))), [0.0, 1.0, 0.0])
 
 
-# ---- point_star ------------------------------------------------------------------------------
+# ---- point_star (the released Box2D point) --------------------------------------------------
 # One compiled rollout per env (64 envs x 300 steps), reused with different actions: compiling
 # dominates the test time on CPU.
 N_ENVS, STEPS = 64, 300
+REFERENCE = Path(__file__).resolve().parents[1] / "benchmarks" / "box2d_reference" / "trajectories.npz"
 
 
 def _roller(env):
@@ -97,8 +112,15 @@ def point(request):
     return env, _roller(env)
 
 
-def _keys(seed):
-    return jax.random.split(jax.random.PRNGKey(seed), N_ENVS)
+def _keys(seed, n=N_ENVS):
+    return jax.random.split(jax.random.PRNGKey(seed), n)
+
+
+def _full_pushes(angles, steps=STEPS):
+    """Constant pushes at full force (the larger axis at +-1) in the given directions."""
+    d = np.stack([np.cos(angles), np.sin(angles)], 1)
+    d = d / np.abs(d).max(1, keepdims=True)
+    return jnp.asarray(np.broadcast_to(d, (steps, len(angles), 2)), jnp.float32)
 
 
 def _push_actions(n_halls):
@@ -106,76 +128,96 @@ def _push_actions(n_halls):
     (i.i.d. for 150 steps, then held for 20 steps at a time, which is more adversarial)."""
     ang = np.concatenate([2 * np.pi * np.arange(n_halls) / n_halls, np.pi / 4 + np.pi / 2 * np.arange(4),
                           np.linspace(0, 2 * np.pi, 32 - n_halls - 4, endpoint=False) + 0.1])
-    d = np.stack([np.cos(ang), np.sin(ang)], 1)
-    d = d / np.abs(d).max(1, keepdims=True)                         # full push on the larger axis
-    push = jnp.asarray(np.broadcast_to(d, (STEPS, 32, 2)), jnp.float32)
     r = jax.random.uniform(jax.random.PRNGKey(1), (STEPS, 32, 2), minval=-1, maxval=1)
     r = jnp.concatenate([r[:150], jnp.repeat(r[150::20], 20, axis=0)[:STEPS - 150]])
-    return jnp.concatenate([push, r], axis=1)
+    return jnp.concatenate([_full_pushes(ang), r], axis=1)
 
 
 def test_point_walls_hold_and_push_reaches_goal(point):
+    """Full pushes and adversarial random actions never bring the centre closer to a wall face than
+    Box2D's time-of-impact separation (the point's radius 0.1 less 5 mm); a push along each hall's
+    axis reaches that hall's goal, at hall length 10 in about 10 steps as in the released env."""
     env, roll = point
     nh = env.star.num_halls
     xy, reward, goal = roll(_keys(0), _push_actions(nh))
     sd = env.star.signed_distance(xy)
-    assert float(sd[:, :32].min()) >= -WALL_TOL, f"push crossed a wall face by {-float(sd.min()):.3f}"
-    assert float(sd[:, 32:].min()) >= -WALL_TOL, f"random crossed a wall face by {-float(sd.min()):.3f}"
-    for i in range(nh):        # a push along hall i's axis reaches goal i within one 100-step episode
+    assert float(sd.min()) >= 0.09, f"the centre came {float(sd.min()):.3f} from a wall face"
+    for i in range(nh):
         assert bool(jnp.any(goal[:100, i] == i)), f"push along hall {i} did not reach goal {i}"
         t = int(jnp.argmax(goal[:, i] == i))
+        # hall 0's push is 1 N; the others' are up to 2/sqrt(3) N (the larger axis at 1)
+        assert t + 1 == 10 if i == 0 else 9 <= t + 1 <= 10, f"push along hall {i}: goal at step {t + 1}"
         assert float(reward[t, i]) == pytest.approx(1.0 / nh)
 
 
-def test_point_random_stays_near_centre(point):
-    env, roll = point
-    acts = jax.random.uniform(jax.random.PRNGKey(3), (STEPS, N_ENVS, 2), minval=-1, maxval=1)
-    xy, reward, goal = roll(_keys(4), acts)
-    in_centre = env.star.hall_index(xy[99]) == -1
-    assert float(in_centre.mean()) > 0.8
-    assert float(jnp.linalg.norm(xy[99], axis=-1).mean()) < 2.0
-    assert float((goal[:100] >= 0).mean()) == 0.0 and float(reward[:100].sum()) == 0.0
+@pytest.mark.parametrize("point", [3], indirect=True)
+def test_point_72_full_pushes_never_leave_the_maze(point):
+    env, _ = point
+    roll = _roller(env)
+    xy, _, _ = roll(_keys(2, 72), _full_pushes(2 * np.pi * np.arange(72) / 72))
+    assert float(env.star.signed_distance(xy).min()) >= 0.09
+
+
+def test_point_random_walk_is_the_released_one():
+    """Uniform random 100-step episodes at hall length 10 (3 halls): the released Box2D env's
+    statistics (benchmarks/box2d_reference: 19.9% enter a goal, median move 0.277 m per step)."""
+    env = envs.make("point_star")
+    roll = _roller(env)
+    n = 1000
+    acts = jax.random.uniform(jax.random.PRNGKey(3), (100, n, 2), minval=-1, maxval=1)
+    xy, reward, goal = roll(_keys(4, n), acts)
+    share = float(jnp.mean(jnp.any(goal >= 0, axis=0)))
+    assert 0.17 <= share <= 0.29, share
+    xy = jnp.concatenate([jnp.zeros((1, n, 2)), xy])
+    move = float(jnp.median(jnp.linalg.norm(jnp.diff(xy, axis=0), axis=-1)))
+    assert 0.22 <= move <= 0.34, move
+
+
+def test_point_follows_box2d_trajectories():
+    """The pure-JAX step against trajectories of the real Box2D env (benchmarks/box2d_reference):
+    16 random episodes, and a push into a side wall then along it (the bounce, the hover off the
+    wall, Coulomb friction, the end cap's corner)."""
+    from envs import box2d_point
+
+    ref = np.load(REFERENCE)
+    env = envs.make("point_star", num_halls=int(ref["num_halls"]), hall_length=float(ref["hall_length"]))
+
+    @jax.jit
+    def run(x0, actions):
+        def body(xv, a):
+            xv = box2d_point.step(env.walls, *xv, a, env.params)
+            return xv, xv
+        x0 = jnp.asarray(x0, jnp.float32)
+        return jax.lax.scan(body, (x0, jnp.zeros(2)), actions)[1]
+
+    x, v = jax.vmap(run)(ref["positions"][:, 0], jnp.asarray(ref["actions"]))
+    err = np.linalg.norm(np.asarray(x) - ref["positions"][:, 1:], axis=-1)       # (16, 100)
+    assert err[:, :3].max() < 1e-4                        # free flight: the same integration
+    assert np.median(err[:, -1]) < 0.01 and err[:, -1].max() < 0.1
+    x, v = run(ref["wall_start"], jnp.asarray(ref["wall_actions"]))
+    np.testing.assert_allclose(np.asarray(x), ref["wall_positions"][1:], atol=3e-3)
+    np.testing.assert_allclose(np.asarray(v), ref["wall_velocities"][1:], atol=0.05)
 
 
 def test_point_determinism(point):
     env, roll = point
     acts = jax.random.uniform(jax.random.PRNGKey(5), (STEPS, N_ENVS, 2), minval=-1, maxval=1)
-    a, b, c = (np.asarray(roll(_keys(k), acts)[0]) for k in (7, 7, 8))
+    a, b = (np.asarray(roll(_keys(7), acts)[0]) for _ in range(2))
+    c = np.asarray(roll(_keys(7), acts[:, ::-1])[0])
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a, c)
-
-
-@pytest.mark.parametrize("point", [3], indirect=True)   # the option is the same at any hall count
-def test_point_dense_jacobian_same_physics(point):
-    """jacobian="dense" (MuJoCo's default; ours is "sparse"): the same trajectories in free space;
-    at the walls the one-iteration contact solve takes a different float path (differences ~1e-3
-    at impact, which sliding along a wall then grows), so there we check what matters: walls hold
-    and pushes reach the goals."""
-    env, roll = point
-    nh = env.star.num_halls
-    dense = envs.make("point_star", num_halls=nh, jacobian="dense")
-    assert 'jacobian="dense"' in dense.xml and 'jacobian="sparse"' in env.xml
-    roll_d = _roller(dense)
-    acts = jax.random.uniform(jax.random.PRNGKey(3), (100, N_ENVS, 2), minval=-1, maxval=1)
-    xy_s, xy_d = np.asarray(roll(_keys(4), acts)[0]), np.asarray(roll_d(_keys(4), acts)[0])
-    free = np.all(np.asarray(env.star.signed_distance(jnp.asarray(xy_s))) > 0.05, axis=0)  # (envs,)
-    assert free.mean() > 0.5
-    np.testing.assert_allclose(xy_d[:, free], xy_s[:, free], atol=1e-4)
-    xy, _, goal = roll_d(_keys(0), _push_actions(nh))
-    assert float(env.star.signed_distance(xy).min()) >= -WALL_TOL
-    for i in range(nh):
-        assert bool(jnp.any(goal[:100, i] == i)), f"push along hall {i} did not reach goal {i}"
 
 
 def test_point_attributes():
     env = envs.make("point_star", num_halls=4, hall_length=5.0, obs_velocity=True)
     assert env.num_goals == 4 and env.default_episode_length == 100 and env.density_axes == (0, 1)
     (xmin, xmax), (ymin, ymax) = env.density_bounds
-    assert xmax == pytest.approx(7.0) and ymax == pytest.approx(7.0) and xmin == pytest.approx(-7.0)
-    assert env.observation_size == 4 and env.action_size == 2
-    assert env.dt == pytest.approx(0.01)
+    assert xmax == pytest.approx(6.5) and ymax == pytest.approx(6.5) and xmin == pytest.approx(-6.5)
+    assert env.observation_size == 4 and env.action_size == 2 and env.dynamics == "box2d"
+    assert env.dt == pytest.approx(0.01) and env.top_speed == pytest.approx(200.0)
+    np.testing.assert_allclose(env.star.goals[0], [6.5, 0.0])         # centred on the end cap's face
     s = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    assert s.obs.shape == (4,) and float(jnp.abs(s.obs[:2]).max()) <= 0.05
+    assert s.obs.shape == (4,) and float(jnp.abs(s.obs).max()) == 0.0   # at rest at the origin
     assert set(s.metrics) >= {"goal", "x", "y", "hall"} and all(v.shape == () for v in s.metrics.values())
 
 
@@ -200,14 +242,72 @@ def test_point_brax_wrappers_episode_and_autoreset():
     assert s.info["steps"].shape == (4,) and "truncation" in s.info
 
 
+# ---- point_star, dynamics="mjx" (the earlier MuJoCo point) -----------------------------------
+# Allowed crossing of a wall face by the MJX point's centre (measured worst case 0.026; see
+# envs/point_mjx.py).
+WALL_TOL = 0.05
+
+
+@pytest.fixture(scope="module")
+def mjx_point():
+    env = envs.make("point_star", dynamics="mjx")
+    return env, _roller(env)
+
+
+def test_mjx_point_walls_hold_and_push_reaches_goal(mjx_point):
+    env, roll = mjx_point
+    nh = env.star.num_halls
+    assert env.star.layout == "inscribed" and env.backend == "mjx"
+    xy, reward, goal = roll(_keys(0), _push_actions(nh))
+    sd = env.star.signed_distance(xy)
+    assert float(sd[:, :32].min()) >= -WALL_TOL, f"push crossed a wall face by {-float(sd.min()):.3f}"
+    assert float(sd[:, 32:].min()) >= -WALL_TOL, f"random crossed a wall face by {-float(sd.min()):.3f}"
+    for i in range(nh):        # a push along hall i's axis reaches goal i within one 100-step episode
+        assert bool(jnp.any(goal[:100, i] == i)), f"push along hall {i} did not reach goal {i}"
+
+
+def test_mjx_point_random_stays_near_centre(mjx_point):
+    env, roll = mjx_point
+    acts = jax.random.uniform(jax.random.PRNGKey(3), (STEPS, N_ENVS, 2), minval=-1, maxval=1)
+    xy, reward, goal = roll(_keys(4), acts)
+    in_centre = env.star.hall_index(xy[99]) == -1
+    assert float(in_centre.mean()) > 0.8
+    assert float(jnp.linalg.norm(xy[99], axis=-1).mean()) < 2.0
+    assert float((goal[:100] >= 0).mean()) == 0.0 and float(reward[:100].sum()) == 0.0
+
+
+def test_mjx_point_dense_jacobian_same_physics(mjx_point):
+    """jacobian="dense" (MuJoCo's default; ours is "sparse"): the same trajectories in free space;
+    at the walls the one-iteration contact solve takes a different float path (differences ~1e-3
+    at impact, which sliding along a wall then grows), so there we check what matters: walls hold
+    and pushes reach the goals."""
+    env, roll = mjx_point
+    nh = env.star.num_halls
+    dense = envs.make("point_star", dynamics="mjx", jacobian="dense")
+    assert 'jacobian="dense"' in dense.xml and 'jacobian="sparse"' in env.xml
+    roll_d = _roller(dense)
+    acts = jax.random.uniform(jax.random.PRNGKey(3), (100, N_ENVS, 2), minval=-1, maxval=1)
+    xy_s, xy_d = np.asarray(roll(_keys(4), acts)[0]), np.asarray(roll_d(_keys(4), acts)[0])
+    free = np.all(np.asarray(env.star.signed_distance(jnp.asarray(xy_s))) > 0.05, axis=0)  # (envs,)
+    assert free.mean() > 0.5
+    np.testing.assert_allclose(xy_d[:, free], xy_s[:, free], atol=1e-4)
+    xy, _, goal = roll_d(_keys(0), _push_actions(nh))
+    assert float(env.star.signed_distance(xy).min()) >= -WALL_TOL
+    for i in range(nh):
+        assert bool(jnp.any(goal[:100, i] == i)), f"push along hall {i} did not reach goal {i}"
+
+
 def test_bad_kwargs_name_the_field():
     cases = {
         "num_halls": dict(num_halls=2),
         "hall_length": dict(hall_length=-1.0),
         "goal_probs": dict(goal_probs=(0.5, 0.5)),
         "episode_length": dict(episode_length=0),
-        "force": dict(force=5000.0),
-        "jacobian": dict(jacobian="auto"),
+        "force": dict(force=-1.0),
+        "dynamics": dict(dynamics="bullet"),
+        "n_frames": dict(n_frames=2),                       # an MJX option, with the Box2D point
+        "restitution": dict(dynamics="mjx", restitution=0.5),   # a Box2D option, with the MJX point
+        "jacobian": dict(dynamics="mjx", jacobian="auto"),
     }
     for field, kw in cases.items():
         with pytest.raises(envs.EnvError) as e:
@@ -258,13 +358,15 @@ def test_ant_star_builds_steps_and_stays_inside():
 
 
 @pytest.mark.parametrize("name", ["point_star", "ant_star", "fetch_table"])
-def test_reset_without_forward_steps_as_brax_init(name):
+def test_reset_without_forward_steps_as_brax_init(name):     # point_star: its MJX physics
     """envs.mjx_init.kinematic_init skips mjx.forward's dynamics and collision passes: the reset
     state has brax's structure, positions and observations, and two steps later every leaf of the
     state is bitwise what brax's own init (full mjx.forward) leads to (fetch_table's reset also
     passes act and ctrl)."""
     from brax.envs.base import PipelineEnv
-    env = envs.make(name)
+
+    from envs.point_mjx import PointStarMJX
+    env = PointStarMJX() if name == "point_star" else envs.make(name)
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
     acts = jax.random.uniform(jax.random.PRNGKey(4), (2, 4, env.action_size), minval=-1, maxval=1)
 

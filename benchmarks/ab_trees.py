@@ -33,16 +33,16 @@ from smm_jax import default_config, override  # noqa: E402
 from smm_jax.cli import parse_sets  # noqa: E402
 from smm_jax.train import warmup_steps  # noqa: E402
 
-SMALL = {"density.kind": "histogram", "train.num_envs": 16, "train.updates_per_step": 1,
+SMALL = {"density.kind": "histogram", "train.num_envs": 16, "train.updates_per_env_step": 1 / 16,
          "train.batch_size": 128, "sac.hidden": [256, 256], "smm.disc_hidden": [256, 256],
          "train.steps_per_epoch": 8192, "train.learning_starts": 1024}
 PRESETS = {   # name: (method, config overrides)
     "sac": ("sac", {**SMALL, "smm.num_skills": 1}),
     "smm": ("smm", {**SMALL, "smm.num_skills": 4}),
     "million": ("smm", million_sets(128)),
-    "default": ("smm", {"train.steps_per_epoch": 2000}),   # point_star's defaults (2 updates per vector step)
+    "default": ("smm", {"train.steps_per_epoch": 2000}),   # point_star's defaults
     "scaling": ("smm", {"smm.num_skills": 4, "density.kind": "histogram", "train.num_envs": 16,
-                        "train.updates_per_step": 1, "train.steps_per_epoch": 1024,
+                        "train.updates_per_env_step": 1 / 16, "train.steps_per_epoch": 1024,
                         "train.learning_starts": 128}),
 }
 

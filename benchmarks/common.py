@@ -89,14 +89,14 @@ def _copied_q_input():
     import smm_jax.networks  # noqa: PLC0415
     import smm_jax.sac  # noqa: PLC0415
 
-    class CopiedInputTwinQ(smm_jax.networks.TwinQ):
+    class CopiedInputQEnsemble(smm_jax.networks.QEnsemble):
         @nn.compact
         def __call__(self, s, z, a):
             x = jax.numpy.concatenate([s, z, a], -1)
             ensemble = nn.vmap(smm_jax.networks.MLP, variable_axes={"params": 0},
-                               split_rngs={"params": True}, in_axes=0, out_axes=0, axis_size=2)
-            return ensemble(self.hidden, 1)(jax.numpy.broadcast_to(x, (2,) + x.shape))[..., 0]
-    return smm_jax.sac, "TwinQ", CopiedInputTwinQ
+                               split_rngs={"params": True}, in_axes=0, out_axes=0, axis_size=self.heads)
+            return ensemble(self.hidden, 1)(jax.numpy.broadcast_to(x, (self.heads,) + x.shape))[..., 0]
+    return smm_jax.sac, "QEnsemble", CopiedInputQEnsemble
 
 
 def _flat_opt():
@@ -145,7 +145,7 @@ def _per_leaf_metrics():
 VARIANTS = {
     "copy_params": (_copy_params, "networks.after_all off: parameters copied before their in-place "
                     "optimizer steps again", "params copied per update (after_all off)"),
-    "copied_q_input": (_copied_q_input, "TwinQ's input copied to each of its two heads (in_axes=0) "
+    "copied_q_input": (_copied_q_input, "QEnsemble's input copied to each of its heads (in_axes=0) "
                        "instead of shared (in_axes=None)", "twin Q input copied to each head"),
     "flat_opt": (_flat_opt, "every Adam of the trainer through optax.flatten (one flat vector per "
                  "optimizer instead of one update per parameter leaf)", "flat Adam vectors (optax.flatten)"),

@@ -59,7 +59,7 @@ def main(argv=None):
         key = jax.random.key(0)
         t0 = time.perf_counter()
         train = make_train(cfg)
-        r = {"config": {"num_envs": n, "updates_per_step": cfg.train.updates_per_step,
+        r = {"config": {"num_envs": n, "updates_per_vector_step": cfg.train.updates_per_vector_step,
                         "hidden": list(cfg.sac.hidden), "num_skills": cfg.smm.num_skills,
                         "batch_size": cfg.train.batch_size, "steps_per_epoch": spe},
              "make_train_s": time.perf_counter() - t0}

@@ -24,9 +24,9 @@ run 400 overhead --n 1 64 1024 4096 16384 --envs point_star ant_star
 # issue 9's 50% target: N = 4096 with a low update ratio (1 update per 4096 env steps)
 run 300 overhead --n 4096 16384 --updates-per-step 1 --envs point_star ant_star
 run 400 seed_scaling --seeds 1 8 64
-run 400 seed_scaling --seeds 1 8 64 256 --set train.num_envs=16 train.updates_per_step=1 train.steps_per_epoch=1024
+run 400 seed_scaling --seeds 1 8 64 256 --set train.num_envs=16 train.updates_per_env_step=0.0625 train.steps_per_epoch=1024
 # the 1M-step target: 8 seeds, 1 update per env step (N=8 envs, 8 updates per vector step), K=4 histogram
-run 400 seed_scaling --seeds 1 8 --set train.updates_per_step=8
+run 400 seed_scaling --seeds 1 8 --set train.updates_per_env_step=1
 run 300 compile_time --envs point_star ant_star --whole
 run 300 memory --run --seeds 1 8 64
 run 400 vs_brax_sac --env point_star --steps-per-epoch 32768

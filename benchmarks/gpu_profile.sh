@@ -38,7 +38,7 @@ S="train.num_envs=16 train.steps_per_epoch=1024"
 M="-m benchmarks.million_steps --seeds 8 --seconds 15"
 # Most telling first (the targets, then the A/Bs): a step that does not fit the budget is skipped,
 # the archives are still made.
-X="-m benchmarks.seed_scaling --seeds 1 64 --set $S train.updates_per_step=1"
+X="-m benchmarks.seed_scaling --seeds 1 64 --set $S train.updates_per_env_step=0.0625"
 # AB_TREES="DIR ..." (older trees exported as benchmarks/ab_trees.py says): this tree against
 # them, interleaved, at the million-step config and at 64 seeds of the seed-scaling config.
 AB_TREES=${AB_TREES:-}
@@ -48,9 +48,9 @@ n_trees=$(( $(echo $AB_TREES | wc -w) + 1 ))
 step 75 "$PY" $M --num-envs 128  # the million-step target's best config (318 s in session 13)
 step 70 "$PY" $X
 [ -n "$AB_TREES" ] && step 120 "$PY" -m benchmarks.ab_trees --trees . ${AB_TREES##* } --preset scaling --seeds 64 --rounds 4
-step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_step=16
+step 70 "$PY" -m benchmarks.profile_step --seeds 8 --top 12 --trace-dir /tmp/smm_prof_u16 --set $S train.updates_per_env_step=1
 step 75 env XLA_FLAGS=--xla_gpu_triton_gemm_any=true "$PY" $M --num-envs 128   # mujoco_playground's flag
-step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_step=1
+step 90 "$PY" -m benchmarks.profile_step --seeds 1 64 --top 12 --trace-dir /tmp/smm_prof_u1 --set $S train.updates_per_env_step=0.0625
 step 70 "$PY" $X --per-leaf-metrics
 step 70 "$PY" $X --flat-opt
 # (Session 13 ran, and the package rejected: $M --num-envs 128 with --per-leaf-metrics 0.97x,

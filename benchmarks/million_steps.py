@@ -25,7 +25,7 @@ def million_sets(n: int, steps_per_epoch: int = 10_000, steps: int = 1_000_000, 
     """The target's config overrides of point_star SMM (also ab_trees' ``million`` preset): K=4,
     histogram q, n envs, 1 update per env step (n per vector step), hidden x hidden nets (d too)."""
     spe = (steps_per_epoch // n) * n
-    return {"smm.num_skills": 4, "train.num_envs": n, "train.updates_per_step": n,
+    return {"smm.num_skills": 4, "train.num_envs": n, "train.updates_per_env_step": 1.0,
             "train.steps_per_epoch": spe, "train.total_env_steps": (steps // spe) * spe,
             "sac.hidden": (hidden, hidden), "smm.disc_hidden": (hidden, hidden),
             "train.buffer_capacity": capacity}

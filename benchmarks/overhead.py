@@ -1,5 +1,5 @@
 """What the trainer costs around the env: the full trainer with updates switched off
-(train.updates_per_step=0: policy inference, EpisodeWrapper + auto-reset, replay add, histogram
+(train.updates_per_env_step=0: policy inference, EpisodeWrapper + auto-reset, replay add, histogram
 count, metrics) vs the raw env (jit(scan(vmap(step))), random actions), at N parallel envs.
 ``--updates-per-step U`` keeps U gradient updates per vector step (issue 9's GPU target: at N = 4096
 and a low update ratio, e.g. U = 1, one update per 4096 env steps, the trainer keeps >= 50% of the
@@ -31,7 +31,7 @@ from smm_jax import default_config, make_train, override  # noqa: E402
 
 def trainer_rate(env_name, env, n, steps, repeats, method, updates_per_step=0):
     cfg = override(default_config(env_name, method), {
-        "train.num_envs": n, "train.updates_per_step": updates_per_step, "train.steps_per_epoch": n * steps,
+        "train.num_envs": n, "train.updates_per_env_step": updates_per_step / n, "train.steps_per_epoch": n * steps,
         "train.learning_starts": 0, "train.total_env_steps": (repeats + 2) * n * steps})
     train = make_train(cfg, env)
     ts = jax.jit(train.init)(jax.random.key(0))

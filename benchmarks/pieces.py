@@ -74,7 +74,7 @@ def main(argv=None):
     N, B, K, H = a.num_envs, a.batch_size, a.skills, (a.hidden, a.hidden)
     env = envs.make(a.env)
     cfg = override(default_config(a.env, "smm"), {
-        "smm.num_skills": K, "train.num_envs": N, "train.updates_per_step": 1, "train.batch_size": B,
+        "smm.num_skills": K, "train.num_envs": N, "train.updates_per_env_step": 1 / N, "train.batch_size": B,
         "sac.hidden": H, "smm.disc_hidden": H, "train.steps_per_epoch": N * a.iters,
         "train.learning_starts": 0, "train.buffer_capacity": a.capacity,
         "train.total_env_steps": max(a.capacity, 3 * N * a.iters)})
@@ -146,7 +146,7 @@ def main(argv=None):
     gflops = {k: v / us[k] * 1e3 for k, v in mflop.items()}   # MFLOP / us = TFLOP/s
 
     # The whole step: one epoch of a iters vector steps, all learning (warm-up = one batch only),
-    # and the same with updates switched off (train.updates_per_step=0).
+    # and the same with updates switched off (train.updates_per_env_step=0).
     def whole(tr):
         epoch = jax.jit(tr.epoch)
         ts2 = jax.jit(tr.init)(jax.random.key(0))
@@ -159,7 +159,7 @@ def main(argv=None):
             ts2, _ = jax.block_until_ready(epoch(ts2))
             best = min(best, time.perf_counter() - t0)
         return 1e6 * best / a.iters
-    us["whole_step_no_updates"] = whole(make_train(override(cfg, {"train.updates_per_step": 0}), env))
+    us["whole_step_no_updates"] = whole(make_train(override(cfg, {"train.updates_per_env_step": 0}), env))
     us["whole_train_step"] = whole(train)
     parts = [k for k in us if not k.startswith("whole") and k != "dense_layer"]
     first_call_s = dict(zip(us, COMPILE.values()))   # insertion order: one entry per measurement

@@ -11,7 +11,7 @@ each kernel's HLO instruction is looked up in the compiled program, whose metada
 ``--trace-dir``/S<seeds>; ``--from-trace DIR`` summarises them again without running anything
 (copy those three files per S back from a GPU machine and re-read them here).
 
-    python -m benchmarks.profile_step --seeds 1 64 --set train.num_envs=16 train.updates_per_step=1 \
+    python -m benchmarks.profile_step --seeds 1 64 --set train.num_envs=16 train.updates_per_env_step=0.0625 \
         train.steps_per_epoch=1024
 """
 from __future__ import annotations
@@ -203,7 +203,7 @@ def main(argv=None):
     train = make_train(cfg)
     steps = cfg.train.steps_per_epoch // cfg.train.num_envs        # train steps per epoch
     root = a.trace_dir or Path(tempfile.mkdtemp(prefix="smm_profile_"))
-    res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
+    res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_vector_step,
            "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "train_steps_per_epoch": steps,
            "runs": []}
     for s in a.seeds:
@@ -220,7 +220,7 @@ def main(argv=None):
             ts, _ = jax.block_until_ready(epoch(ts))
         res["runs"].append(show(summarise(d, a.top)))
         del ts, epoch
-    summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_step}/step "
+    summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_vector_step}/step "
                f"{'x'.join(map(str, cfg.sac.hidden))}, per train step: " + "; ".join(
                    f"S={r['seeds']} {r['device_us_per_train_step']:.0f} us device, {r['kernels_per_train_step']:.0f} "
                    f"kernels, " + ", ".join(f"{k} {v:.0%}" for k, v in list(r["families"].items())[:3])

@@ -45,8 +45,8 @@ def main(argv=None):
                          "train.total_env_steps": (a.repeats + 2) * cfg.train.steps_per_epoch})
     train = make_train(cfg)
     spe = cfg.train.steps_per_epoch
-    ups = spe // cfg.train.num_envs * cfg.train.updates_per_step
-    res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_step,
+    ups = spe // cfg.train.num_envs * cfg.train.updates_per_vector_step
+    res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_vector_step,
            "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe,
            "matmul_precision": a.matmul_precision or "default",
            "vmap": "plain jax.vmap" if a.plain_vmap else "vmap_epoch", **variants, "runs": []}
@@ -73,7 +73,7 @@ def main(argv=None):
               f"(compile {compile_s:.1f} s)", flush=True)
         del ts, epoch
     base = res["runs"][0]
-    summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_step}/step "
+    summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_vector_step}/step "
                f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}"
                + (f" matmuls {a.matmul_precision}" if a.matmul_precision else "")
                + (" plain jax.vmap" if a.plain_vmap else "")

@@ -51,7 +51,7 @@ def main(argv=None):
                "raw_env": {"env_steps_per_s": n * steps / t_raw, "compile_s": c_raw}}
     for label, method, k in (("smm_k4", "smm", 4), ("sac", "sac", 1)):
         cfg = override(default_config(args.env, method), {
-            "smm.num_skills": k, "train.num_envs": n, "train.updates_per_step": args.updates_per_step,
+            "smm.num_skills": k, "train.num_envs": n, "train.updates_per_env_step": args.updates_per_step / n,
             "train.batch_size": args.batch_size, "sac.hidden": (args.hidden, args.hidden),
             "smm.disc_hidden": (args.hidden, args.hidden), "train.steps_per_epoch": n * steps,
             "train.learning_starts": 1000, "train.total_env_steps": 1000 + 10 * n * steps})

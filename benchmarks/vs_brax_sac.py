@@ -3,7 +3,7 @@
 One process, one after the other: brax.training.agents.sac.train, then smm-jax ``sac`` (K=1, no
 density / discriminator terms), then smm-jax ``smm`` (K=4, histogram q, discriminator d), all with
 num_envs N, batch B, 256x256 networks and the same number of gradient updates per vector env step
-(brax's grad_updates_per_step == smm-jax's train.updates_per_step, one update per N env steps at 1).
+(brax's grad_updates_per_step == smm-jax's train.updates_per_env_step * N: one update per N env steps at 1).
 
 Steady state: env steps/s and gradient updates/s of the best epoch after the first (brax: its own
 ``training/sps`` from progress_fn, which times only the training epoch, not the evaluation; smm-jax:
@@ -118,7 +118,7 @@ def smm_config(method: str, k: int, a):
     a.updates_per_step, a.learning_starts, and a.epochs + 1 epochs of a.steps_per_epoch."""
     return override(default_config("point_star", method), {
         "smm.num_skills": k, "density.kind": "histogram",
-        "train.num_envs": a.num_envs, "train.updates_per_step": a.updates_per_step,
+        "train.num_envs": a.num_envs, "train.updates_per_env_step": a.updates_per_step / a.num_envs,
         "train.batch_size": a.batch_size, "sac.hidden": (a.hidden, a.hidden),
         "smm.disc_hidden": (a.hidden, a.hidden), "train.steps_per_epoch": a.steps_per_epoch,
         "train.learning_starts": a.learning_starts,

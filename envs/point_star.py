@@ -51,6 +51,13 @@ class PointStar(Env):
     """Point mass in the star maze; see the module docstring."""
 
     radius = box2d_point.RADIUS
+    # What None stands for, per physics (``smm-jax envs`` prints these).
+    OPTION_NOTES = {
+        "reset_noise": "box2d 0 (reset at the origin), mjx 0.05", "force": "box2d 1 N per unit action, mjx 200",
+        "damping": "10", "mass": f"box2d {box2d_point.MASS:.3g}, mjx 1", "dt": "0.01",
+        "restitution": f"box2d only: {box2d_point.RESTITUTION}", "friction": f"box2d only: {box2d_point.FRICTION:.3g}",
+        "n_frames": "mjx only: 4", "iterations": "mjx only: 1", "ls_iterations": "mjx only: 4",
+        "jacobian": "mjx only: 'sparse'"}
 
     def __init__(self, num_halls: int = 3, hall_length: float = 10.0, goal_probs=None,
                  episode_length: int = 100, obs_velocity: bool = False, dynamics: str = "box2d",

@@ -11,7 +11,7 @@ from experiments import common
 from experiments.hall_length import SAC, TARGET_GOAL, base_config, time_to_goal_sweep
 
 SCALES = {
-    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64)},
+    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25},
     "paper": {"lengths": (10.0, 20.0), "epochs": 100, "hidden": (300, 300)},
 }
 SEEDS = {"smoke": 2, "paper": 20}
@@ -36,7 +36,7 @@ def main(argv=None):
         "SMM relies on both terms: without conditional state entropy, without action entropy, or "
         "without both (\"i.e. SAC\" in the paper) it is slower, and both together are fastest.",
         f"point_star, 3 halls, goal_probs (1, 0, 0), hall lengths {list(xs)}, {epochs} epochs of 1000 "
-        f"env steps ({base.train.num_envs} envs, {base.train.updates_per_step} updates per step, nets "
+        f"env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} updates per env step, nets "
         f"{list(base.sac.hidden)}). The four ablation rows use K=4 (latent-conditional coefficient 1), "
         "so 'neither' still has the discriminator term log d(z|s); SAC (K=1, no SMM terms) is the "
         "paper's 'neither' in the strict sense.")

@@ -11,11 +11,10 @@ from experiments.hall_length import SAC, time_to_goal_sweep
 from smm_jax import default_config, override
 
 SCALES = {
-    "smoke": {"lengths": (3.0,), "epochs": 2, "steps_per_epoch": 1000, "num_envs": 8, "updates": 1,
+    "smoke": {"lengths": (3.0,), "epochs": 2, "steps_per_epoch": 1000, "num_envs": 8, "updates_per_env_step": 0.125,
               "hidden": (32, 32), "learning_starts": 500, "long_horizon": False},
-    # 50 envs x 5 updates per step (0.1 updates per env step) keeps an epoch ~100 sequential steps
     "paper": {"lengths": (3.0, 5.0), "epochs": 100, "steps_per_epoch": 5000, "num_envs": 50,
-              "updates": 5, "hidden": (300, 300), "learning_starts": 5000, "long_horizon": True},
+              "updates_per_env_step": 1.0, "hidden": (300, 300), "learning_starts": 5000, "long_horizon": True},
 }
 SEEDS = {"smoke": 2, "paper": 20}
 METHODS = {"SAC": SAC, "SMM K=1": {}}
@@ -30,7 +29,7 @@ def main(argv=None):
     base = override(default_config("ant_star", "smm"), {
         "smm.num_skills": 1, "train.steps_per_epoch": scale["steps_per_epoch"],
         "train.total_env_steps": scale["steps_per_epoch"] * epochs, "train.num_envs": scale["num_envs"],
-        "train.updates_per_step": scale["updates"], "train.learning_starts": scale["learning_starts"],
+        "train.updates_per_env_step": scale["updates_per_env_step"], "train.learning_starts": scale["learning_starts"],
         "sac.hidden": h, "smm.disc_hidden": h})
     base = common.with_sets(args, base)
     groups = {"500-step episodes": ({"env.episode_length": 500}, {f"{k}, T=500": v for k, v in METHODS.items()})}
@@ -45,7 +44,7 @@ def main(argv=None):
         "either horizon; state entropy matters most for the Ant.",
         f"ant_star (maze scaled for the Ant: hall width 3, centre radius 4, goal radius 1), 3 halls, p* "
         f"uniform on the 3 goals, hall lengths {list(xs)}, {epochs} epochs of {scale['steps_per_epoch']} "
-        f"env steps ({scale['num_envs']} envs, {scale['updates']} updates per step, nets {h}, reward "
+        f"env steps ({scale['num_envs']} envs, {scale['updates_per_env_step']:g} updates per env step, nets {h}, reward "
         f"scale {base.smm.reward_scale:g}, {scale['learning_starts']} warm-up steps); 'reached' = any "
         "goal region entered by the torso during training.")
     return time_to_goal_sweep(args, rep, base, xs, epochs, groups,

@@ -28,10 +28,10 @@ from smm_jax.train import make_env, make_train
 
 SCALES = {
     "smoke": {"epochs": 2, "num_envs": 8, "steps_per_epoch": 400, "learning_starts": 200, "batch": 32,
-              "hidden": (32, 32), "vae": (32, 8), "updates": 1, "goals": 3, "episodes": 4, "skills": (4,),
+              "hidden": (32, 32), "vae": (32, 8), "updates_per_env_step": 0.125, "goals": 3, "episodes": 4, "skills": (4,),
               "episode_length": 20},
     "paper": {"epochs": 250, "num_envs": 8, "steps_per_epoch": 400, "learning_starts": 2000, "batch": 128,
-              "hidden": (300, 300), "vae": (150, 128), "updates": 1, "goals": 50, "episodes": 100,
+              "hidden": (300, 300), "vae": (150, 128), "updates_per_env_step": 1.0, "goals": 50, "episodes": 100,
               "skills": (4, 8), "episode_length": 50},
 }
 SEEDS = {"smoke": 1, "paper": 5}
@@ -66,7 +66,7 @@ def finetune_config(cfg, episodes: int, num_envs: int = 1, reward_scale: float =
     star envs set goal_probs)."""
     over = adapt.finetune_overrides(cfg, episodes, num_envs, make_env(cfg).default_episode_length)
     return override(cfg, {**over, "env.task": "goal", "env.goal_eps": GOAL_EPS, "smm.reward_scale": reward_scale,
-                          "train.updates_per_step": updates,
+                          "train.updates_per_env_step": updates,
                           "density.kind": "histogram"})   # q(s|z) is unused at c_state = 0: skip the VAE
 
 
@@ -130,7 +130,7 @@ def base_config(sc: dict, epochs: int):
         "env.episode_length": sc["episode_length"],
         "train.num_envs": sc["num_envs"], "train.steps_per_epoch": sc["steps_per_epoch"],
         "train.total_env_steps": sc["steps_per_epoch"] * epochs, "train.learning_starts": sc["learning_starts"],
-        "train.batch_size": sc["batch"], "train.updates_per_step": sc["updates"],
+        "train.batch_size": sc["batch"], "train.updates_per_env_step": sc["updates_per_env_step"],
         "sac.hidden": h, "smm.disc_hidden": h, "density.vae_hidden": sc["vae"][0], "density.vae_code": sc["vae"][1]})
 
 
@@ -168,7 +168,7 @@ def main(argv=None):
         "over 70% of them within 100 episodes.",
         f"fetch_table (two-finger gripper, 5 cm block, table top {2 * TABLE_HALF[0]:g} x {2 * TABLE_HALF[1]:g} m), "
         f"{sc['episode_length']}-step episodes; training: {epochs} epochs of {sc['steps_per_epoch']} env steps "
-        f"({sc['num_envs']} envs, {sc['updates']} update per step, nets {h}, VAE density on the block xyz "
+        f"({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets {h}, VAE density on the block xyz "
         f"{list(sc['vae'])}, reward scale {base.smm.reward_scale:g}); then for each of {len(goals)} goals "
         f"(uniform on the table, >= {MIN_GOAL_DIST} m from the start, fixed across methods and seeds) "
         f"fine-tuning on {args.finetune_reward_scale:g} * 1(||block - g|| < {GOAL_EPS}) for {E} episodes with 1 env "

@@ -12,7 +12,8 @@ from smm_jax import default_config, override
 from smm_jax.config import METHOD_DEFAULTS
 
 SCALES = {
-    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64)},   # 1 length: compiles dominate
+    # smoke: 1 length (compiles dominate) and a quarter update per env step, to run in minutes on a CPU
+    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25},
     "paper": {"lengths": (5.0, 10.0, 15.0, 20.0), "epochs": 100, "hidden": (300, 300)},
 }
 SEEDS = {"smoke": 2, "paper": 20}
@@ -33,7 +34,7 @@ def base_config(scale: dict, epochs: int, num_halls: int = 3, goal_probs=None):
         "env.num_halls": num_halls,
         "env.goal_probs": list(goal_probs) if goal_probs is not None else [1.0] + [0.0] * (num_halls - 1),
         "train.steps_per_epoch": 1000, "train.total_env_steps": 1000 * epochs, "train.num_envs": 8,
-        "sac.hidden": h, "smm.disc_hidden": h})
+        "train.updates_per_env_step": scale.get("updates_per_env_step", 1.0), "sac.hidden": h, "smm.disc_hidden": h})
 
 
 def time_to_goal_table(results, xs, xname: str, budget: int):
@@ -91,8 +92,8 @@ def main(argv=None):
         "only SMM solves the task with long hallways, and mixtures of policies (K=4) solve it faster "
         "than a single policy (5 seeds, 50% CIs in the paper).",
         f"point_star, 3 halls, goal_probs (1, 0, 0) (p* on hall 0's goal), hall lengths {list(xs)}, "
-        f"{epochs} epochs of 1000 env steps ({base.train.num_envs} envs, {base.train.updates_per_step} "
-        f"updates per step, nets {list(base.sac.hidden)}, reward scale {base.smm.reward_scale:g}, "
+        f"{epochs} epochs of 1000 env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} "
+        f"updates per env step, nets {list(base.sac.hidden)}, reward scale {base.smm.reward_scale:g}, "
         f"{base.train.learning_starts} warm-up steps of random actions); 'reached' = hall 0's goal "
         "region was entered at least once during training. Baselines (SAC + coeff x bonus): "
         + ", ".join(f"{n} coeff {METHOD_DEFAULTS[n]['bonus.coeff']:g}" for n in ("count", "pseudocount", "icm"))

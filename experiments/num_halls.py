@@ -13,7 +13,8 @@ from experiments.hall_length import SAC, base_config
 from smm_jax import override
 
 SCALES = {
-    "smoke": {"halls": (3,), "epochs": 8, "hidden": (64, 64), "ks": (2,), "hall_length": 5.0},
+    "smoke": {"halls": (3,), "epochs": 8, "hidden": (64, 64), "ks": (2,), "hall_length": 5.0,
+              "updates_per_env_step": 0.25},
     "paper": {"halls": (3, 5, 8), "epochs": 100, "hidden": (300, 300), "ks": (2, 4, 8), "hall_length": 10.0},
 }
 SEEDS = {"smoke": 2, "paper": 20}
@@ -38,7 +39,7 @@ def main(argv=None):
         "policies visit more goals (5 seeds, 50% CIs in the paper).",
         f"point_star, uniform goal_probs (p* on every hall's goal), hall length {scale['hall_length']:g}, "
         f"halls {list(xs)}, {epochs} epochs of 1000 env steps per run ({base.train.num_envs} envs, "
-        f"{base.train.updates_per_step} updates per step, nets {list(base.sac.hidden)}, reward scale "
+        f"{base.train.updates_per_env_step:g} updates per env step, nets {list(base.sac.hidden)}, reward scale "
         f"{base.smm.reward_scale:g}); K > 1: latent-conditional coefficient 10. A goal counts as visited "
         "when the agent was inside its region at least once during training.")
     hdr = ["method", "halls", "fraction of goals visited [95% CI]", "goals visited per seed"]

@@ -1,8 +1,10 @@
 """Fig. 5 (App. C.2): state marginal P(A) over training on the two-state MDP, SMM (K=1) vs SAC.
 
 SAC (max action entropy, no reward) acts uniformly at random, whose state marginal is ~40/60; SMM
-maximises state entropy and should reach 50/50. One group: SAC and SMM K=1 differ only in the SMM
-coefficients, so both run as one program with the same seeds.
+should reach 50/50. SMM runs twice: on SAC with the protocol's action entropy (alpha 1, App. D's
+"all entropy scales 1"), and maximising state entropy alone (``sac.action_entropy=false``), as C.2
+words it ("a policy that maximizes *state* entropy"). SAC and the first SMM differ only in the SMM
+coefficients, so they run as one program with the same seeds; the second is its own program.
 """
 from __future__ import annotations
 
@@ -13,7 +15,8 @@ from experiments import common
 from smm_jax import default_config, override
 
 SCALES = {
-    "smoke": {"train.total_env_steps": 6000, "train.steps_per_epoch": 400, "train.learning_starts": 400},
+    "smoke": {"train.total_env_steps": 6000, "train.steps_per_epoch": 400, "train.learning_starts": 400,
+              "train.updates_per_env_step": 0.25},
     "paper": {"train.total_env_steps": 50_000, "train.steps_per_epoch": 1000},
 }
 SEEDS = {"smoke": 2, "paper": 20}
@@ -40,10 +43,13 @@ def main(argv=None):
         "SMM converges to the uniform marginal (50/50); a max-action-entropy policy (SAC) does not "
         f"(random actions: P(A) = {random_pa:.3f} for {episode}-step episodes from A).",
         f"two_state, {episode}-step episodes from A, {cfg.train.total_env_steps:,} env steps per run "
-        f"({cfg.train.num_envs} envs, {cfg.train.updates_per_step} updates per step, nets "
+        f"({cfg.train.num_envs} envs, {cfg.train.updates_per_env_step:g} updates per env step, nets "
         f"{list(cfg.sac.hidden)}), P(A) = fraction of visited states that are A in an epoch "
         f"({cfg.train.steps_per_epoch} steps); 'final' = mean over the last quarter of epochs.")
     g = rep.add(common.run_group(cfg, METHODS, args.seeds))
+    only_state = override(cfg, {"sac.action_entropy": False})
+    g2 = rep.add(common.run_group(only_state, {"SMM (K=1), state entropy only": {}}, args.seeds))
+    g = {**g, "metrics": {**g["metrics"], **g2["metrics"]}}
     header = ["method", "final P(A) [95% CI]", "distance from 0.5", "first-epoch P(A)", "seeds"]
     rows, curves = [], {}
     for label, m in g["metrics"].items():

@@ -605,9 +605,10 @@ def cmd_envs(args) -> int:
     if not args.render:
         for name in envs.names():
             opts = envs.options(name)
+            notes = getattr(envs.env_class(name), "OPTION_NOTES", {})
             print(name)
             for k, v in opts.items():
-                print(f"    {k} = {v!r}")
+                print(f"    {k} = {v!r}" + (f"    # {notes[k]}" if k in notes else ""))
         return 0
     sets = parse_sets(args.set)
     kwargs = {}

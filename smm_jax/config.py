@@ -21,6 +21,9 @@ METHODS = ("smm", "sac", "count", "pseudocount", "icm")
 BONUSES = ("none", "count", "pseudocount", "icm")
 DENSITIES = ("histogram", "vae")
 HISTORY_SAMPLING = ("uniform", "exponential", "last")
+WARMUP_ACTIONS = ("policy", "uniform")
+REWARD_STATES = ("s", "s2")
+SAC_VARIANTS = ("v1", "twin_q")
 
 
 class ConfigError(ValueError):
@@ -45,11 +48,13 @@ class SACConfig:
     learning_rate: float = 3e-4
     discount: float = 0.99
     tau: float = 0.005
-    init_alpha: float = 1.0
+    init_alpha: float = 1.0               # alpha, fixed at this value unless learn_alpha
     alpha_learning_rate: float = 3e-4
     hidden: tuple = static((300, 300))
+    variant: str = static("v1")           # v1: Q + V (released, rlkit) | twin_q: two Q heads, no V
+    policy_reg: float = 1e-3              # L2 on the policy's mean and log std (released)
     action_entropy: bool = static(True)   # False: no entropy term at all (Fig. 6a ablation)
-    learn_alpha: bool = static(True)      # False: alpha fixed at init_alpha
+    learn_alpha: bool = static(False)     # True: tune alpha to target_entropy (the paper fixes it at 1)
     target_entropy: float | None = static(None)   # None: -action_size
 
 
@@ -62,6 +67,7 @@ class SMMConfig:
     rl_coeff: float = 1.0                            # c_rl, on log p*(s) = reward_scale * r_env
     reward_scale: float = 10.0
     released_code_sign: bool = static(False)         # True: +(-log d(z|s)) as the released code did
+    reward_state: str = static("s")                  # s: q and d score a transition's s (released); s2: its s'
     disc_learning_rate: float = 1e-3
     disc_hidden: tuple = static((300, 300))
     disc_axes: tuple | None = static(None)           # observation axes d(z|s) sees; None: density axes
@@ -75,7 +81,7 @@ class SMMConfig:
 class DensityConfig:
     kind: str = static("histogram")                  # histogram | vae
     axes: tuple | None = static(None)                # observation axes q(s|z) sees; None: env's
-    bin_width: float = static(0.5)                   # histogram bins (also the visitation grid)
+    bin_width: float = static(1.0)                   # histogram bins (also the visitation grid); released 1.0
     count_floor: float = 1.0                         # unseen bins count as this many visits
     vae_hidden: int = static(150)
     vae_code: int = static(128)
@@ -102,10 +108,17 @@ class TrainConfig:
     num_envs: int = static(8)
     steps_per_epoch: int = static(1000)              # env steps (all envs together) per epoch
     batch_size: int = static(128)
-    updates_per_step: int = static(1)                # gradient updates per step of all envs (0: none)
+    updates_per_env_step: float = static(1.0)        # gradient updates per env transition (0: none)
     buffer_capacity: int = static(1_000_000)
-    learning_starts: int = static(1000)              # env steps of uniform random actions first
+    learning_starts: int = static(1000)              # env steps before the first update
+    warmup_actions: str = static("policy")           # before learning_starts: policy (released) | uniform
+    bootstrap_time_limit: bool = static(False)       # False: a time limit ends the return (released)
     seed: int = static(0)
+
+    @property
+    def updates_per_vector_step(self) -> int:
+        """Gradient updates per step of all ``num_envs`` envs together."""
+        return int(round(self.updates_per_env_step * self.num_envs))
 
 
 @struct.dataclass
@@ -119,14 +132,13 @@ class Config:
     train: TrainConfig = TrainConfig()
 
 
-# Per-env defaults (the paper's App. D where it gives them).
+# Per-env defaults: the paper's App. D where it gives them, else the released code's (docs/protocol.md).
 ENV_DEFAULTS: dict[str, dict[str, Any]] = {
-    "point_star": {"smm.reward_scale": 10.0, "density.bin_width": 0.5, "train.num_envs": 8,
-                   "train.updates_per_step": 2, "train.total_env_steps": 20_000},
-    "ant_star": {"smm.reward_scale": 25.0, "density.bin_width": 0.5, "train.steps_per_epoch": 5000,
+    "point_star": {"smm.reward_scale": 10.0, "train.num_envs": 8, "train.total_env_steps": 20_000},
+    "ant_star": {"smm.reward_scale": 25.0, "train.steps_per_epoch": 5000,
                  "train.total_env_steps": 500_000},
     "two_state": {"smm.num_skills": 1, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
-                  "train.total_env_steps": 20_000, "train.updates_per_step": 8, "sac.hidden": (64, 64),
+                  "train.total_env_steps": 20_000, "sac.hidden": (64, 64),
                   "smm.disc_hidden": (64, 64)},
     # App. D.2: VAE density on the block xyz; reward scale 1 (not given in the paper; at 10 the
     # action penalty -||a||^2 would dominate every other term); 8 envs x 50-step episodes per epoch.
@@ -296,8 +308,10 @@ def validate(cfg: Config) -> Config:
     for name in ("total_env_steps", "num_envs", "steps_per_epoch", "batch_size", "buffer_capacity"):
         v = getattr(t, name)
         need(v >= 1, f"train.{name}", f"an integer >= 1 (got {v})")
-    need(t.updates_per_step >= 0, "train.updates_per_step",
-         f"an integer >= 0 (0 switches learning off; got {t.updates_per_step})")
+    u = t.updates_per_env_step
+    need(u >= 0 and abs(u * t.num_envs - round(u * t.num_envs)) < 1e-9, "train.updates_per_env_step",
+         f">= 0 and a multiple of 1/train.num_envs = 1/{t.num_envs} (updates come in whole numbers per step "
+         f"of all envs; 0 switches learning off; got {u:g})")
     need(t.learning_starts >= 0, "train.learning_starts", f"an integer >= 0 (got {t.learning_starts})")
     need(t.steps_per_epoch % t.num_envs == 0, "train.steps_per_epoch",
          f"a multiple of train.num_envs={t.num_envs} (got {t.steps_per_epoch})")
@@ -306,6 +320,9 @@ def validate(cfg: Config) -> Config:
     need(t.batch_size <= t.buffer_capacity, "train.batch_size",
          f"<= train.buffer_capacity={t.buffer_capacity} (got {t.batch_size})")
     need(q.kind in DENSITIES, "density.kind", "one of " + ", ".join(DENSITIES))
+    need(s.variant in SAC_VARIANTS, "sac.variant", "one of " + ", ".join(SAC_VARIANTS))
+    need(t.warmup_actions in WARMUP_ACTIONS, "train.warmup_actions", "one of " + ", ".join(WARMUP_ACTIONS))
+    need(d.reward_state in REWARD_STATES, "smm.reward_state", "one of " + ", ".join(REWARD_STATES))
     need(cfg.bonus.kind in BONUSES, "bonus.kind", "one of " + ", ".join(BONUSES))
     need(q.bin_width > 0, "density.bin_width", f"> 0 (got {q.bin_width})")
     need(d.history_size >= 0, "smm.history_size", f"an integer >= 0 (got {d.history_size})")

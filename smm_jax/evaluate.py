@@ -45,15 +45,20 @@ def cell_centres(grid) -> jax.Array:
     return jnp.asarray(grid.low) + (idx + 0.5) * grid.bin_width
 
 
-def target_distribution(cfg, env, grid):
-    """p*(s) on the grid, ∝ exp(c_rl * reward_scale * r_env(s)) over the free cells of a star
-    maze (cells whose centre lies in a wall get 0); None for envs without a maze."""
+def target_distribution(cfg, env, grid, sub: int = 8):
+    """p*(s) on the grid, for star mazes (None for other envs): each cell's mass is the integral of
+    exp(c_rl * reward_scale * r_env(s)) over the part of it where the agent's centre can be (free
+    space at least ``env.radius`` from the walls, if the env has one), estimated on ``sub`` x ``sub``
+    points per cell, so goal discs cut by the grid or by an end cap weigh what their area does."""
     star = getattr(env, "star", None)
     if star is None:
         return None
-    xy = cell_centres(grid)[:, :2]
+    offsets = (jnp.arange(sub) + 0.5) / sub - 0.5
+    d = jnp.stack(jnp.meshgrid(offsets, offsets, indexing="ij"), -1).reshape(-1, 2) * grid.bin_width
+    xy = cell_centres(grid)[:, None, :2] + d[None]                             # (cells, sub^2, 2)
     log_p = cfg.smm.rl_coeff * cfg.smm.reward_scale * star.r_goal(xy)
-    w = jnp.where(star.free(xy), jnp.exp(log_p - jnp.max(log_p)), 0.0)
+    w = jnp.where(star.free(xy, margin=float(getattr(env, "radius", 0.0))), jnp.exp(log_p - jnp.max(log_p)), 0.0)
+    w = jnp.mean(w, axis=1)
     return w / jnp.sum(w)
 
 

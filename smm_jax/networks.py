@@ -1,7 +1,7 @@
-"""Flax networks: tanh-Gaussian policy pi(a|s,z), twin Q(s,z,a), discriminator d(z|s).
+"""Flax networks: tanh-Gaussian policy pi(a|s,z), Q(s,z,a) heads, MLPs (V, discriminator d(z|s)).
 
-The skill z enters as a one-hot vector concatenated to the state. The two Q heads are one
-``nn.vmap``-ed ensemble, so both run as a single batched matmul per layer.
+The skill z enters as a one-hot vector concatenated to the state. The Q heads are one
+``nn.vmap``-ed ensemble, so twin heads run as a single batched matmul per layer.
 """
 from __future__ import annotations
 
@@ -37,14 +37,15 @@ class Policy(nn.Module):
         return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
 
 
-class TwinQ(nn.Module):
-    """Q(s, z, a) for two independent heads, returned stacked on a leading axis of size 2."""
+class QEnsemble(nn.Module):
+    """Q(s, z, a) for ``heads`` independent heads, returned stacked on a leading axis."""
     hidden: Sequence[int]
+    heads: int = 2
 
     @nn.compact
     def __call__(self, s, z, a):
         ensemble = nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True},
-                           in_axes=None, out_axes=0, axis_size=2)
+                           in_axes=None, out_axes=0, axis_size=self.heads)
         return ensemble(self.hidden, 1)(jnp.concatenate([s, z, a], -1))[..., 0]
 
 

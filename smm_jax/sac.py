@@ -1,9 +1,18 @@
-"""Soft actor-critic on skill-conditioned networks: twin Q, target nets, learned alpha.
+"""Soft actor-critic on skill-conditioned networks, alpha fixed (the paper's entropy scale, 1 by
+default) or learned (``sac.learn_alpha``). Two variants (``sac.variant``):
+
+* ``"v1"`` (default): the SAC of the paper's time and of the released code (rlkit's
+  ``SoftActorCritic``): one Q, a value net V with a Polyak target; Q regresses to
+  r + gamma V_target(s'), V to Q(s, a~pi) - alpha log pi(a|s); the actor minimises
+  alpha log pi - Q plus an L2 penalty (``sac.policy_reg``) on its mean and log std.
+* ``"twin_q"``: the later SAC (and brax's): two Q heads and their targets, the minimum of both in
+  the target and the actor's loss, no V.
 
 ``sac.action_entropy = False`` drops the entropy term from both the critic target and the actor
-loss (alpha = 0), the "no action entropy" ablation of Fig. 6a. Time-limit truncation needs no mask
-here: the trainer stores the true last observation s' of a truncated episode (not the reset one),
-so the target bootstraps from it, and only a real termination (done) cuts the bootstrap.
+loss (alpha = 0), the "no action entropy" ablation of Fig. 6a. ``done`` cuts the bootstrap. The
+trainer sets it at a time limit too, as the released code does, unless ``train.bootstrap_time_limit``;
+then it stores the true last observation s' of a truncated episode (not the reset one), so the
+target bootstraps from it.
 
 One update takes the critic's and the actor's gradients from the same parameters and then steps
 both (as rlkit's SAC, which the paper's released code builds on, does), rather than the actor
@@ -21,17 +30,17 @@ import optax
 from flax import struct
 
 from smm_jax import networks
-from smm_jax.networks import Policy, TwinQ, sample_action
+from smm_jax.networks import MLP, Policy, QEnsemble, sample_action
 
 
 @struct.dataclass
 class SACState:
     policy: Any
-    q: Any
-    q_target: Any
+    critic: Any          # twin_q: the two Q heads; v1: {"q": the Q head, "v": V}
+    critic_target: Any   # twin_q: the target Q heads; v1: the target V
     log_alpha: jax.Array
     policy_opt: Any
-    q_opt: Any
+    critic_opt: Any
     alpha_opt: Any
 
 
@@ -41,33 +50,48 @@ class Batch(NamedTuple):
     a: jax.Array
     r: jax.Array        # the (pseudo-)reward
     s2: jax.Array
-    done: jax.Array     # 1 where the episode really terminated (never at a time limit)
+    done: jax.Array     # 1 where the bootstrap is cut (a termination, or a time limit; see above)
 
 
 class SAC(NamedTuple):
     policy: Policy
-    q: TwinQ
+    q_heads: QEnsemble
     init: Any
     update: Any
     act: Any
+    q_values: Any       # q_values(critic, s, z, a) -> (heads, batch) Q estimates
 
 
 def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
     """``c`` is a SACConfig; returns the networks and the pure init / update / act functions."""
+    v1 = c.variant == "v1"
     policy = Policy(tuple(c.hidden), action_size)
-    q = TwinQ(tuple(c.hidden))
+    q = QEnsemble(tuple(c.hidden), 1 if v1 else 2)
+    v = MLP(tuple(c.hidden), 1)
     policy_opt = optax.adam(c.learning_rate)
-    q_opt = optax.adam(c.learning_rate)
+    critic_opt = optax.adam(c.learning_rate)   # Adam is elementwise: one optimizer over Q and V is two
     alpha_opt = optax.adam(c.alpha_learning_rate)
     target_entropy = -float(action_size) if c.target_entropy is None else float(c.target_entropy)
 
+    def v_of(vp, s, z):
+        return v.apply(vp, jnp.concatenate([s, z], -1))[..., 0]
+
+    def q_values(critic, s, z, a):
+        return q.apply(critic["q"] if v1 else critic, s, z, a)
+
     def init(key) -> SACState:
-        k1, k2 = jax.random.split(key)
+        k1, k2, k3 = jax.random.split(key, 3)
         s, z, a = jnp.zeros((1, obs_size)), jnp.zeros((1, num_skills)), jnp.zeros((1, action_size))
         pp = policy.init(k1, s, z)
         qp = q.init(k2, s, z, a)
+        if v1:
+            vp = v.init(k3, jnp.concatenate([s, z], -1))
+            critic, target = {"q": qp, "v": vp}, vp
+        else:
+            critic, target = qp, qp
         log_alpha = jnp.log(jnp.asarray(c.init_alpha, jnp.float32))
-        return SACState(pp, qp, qp, log_alpha, policy_opt.init(pp), q_opt.init(qp), alpha_opt.init(log_alpha))
+        return SACState(pp, critic, target, log_alpha, policy_opt.init(pp), critic_opt.init(critic),
+                        alpha_opt.init(log_alpha))
 
     def alpha_of(st):
         return jnp.exp(st.log_alpha) if c.action_entropy else jnp.zeros(())
@@ -78,29 +102,38 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         return sample_action(mean, log_std, key)
 
     @jax.named_scope("smm.critic")
-    def critic_loss(qp, st, b: Batch, key):
+    def critic_loss(cp, st, b: Batch, key):
+        if v1:   # Q to r + gamma V_target(s'); V to Q(s, a~pi) - alpha log pi (rlkit's SAC)
+            target = b.r + c.discount * (1.0 - b.done) * v_of(st.critic_target, b.s2, b.z)
+            qs = q.apply(cp["q"], b.s, b.z, b.a)[0]
+            a_new, logp = act(st.policy, b.s, b.z, key)
+            v_target = q.apply(st.critic["q"], b.s, b.z, a_new)[0] - alpha_of(st) * logp
+            v_loss = jnp.mean((v_of(cp["v"], b.s, b.z) - jax.lax.stop_gradient(v_target)) ** 2)
+            return jnp.mean((qs - jax.lax.stop_gradient(target)) ** 2) + v_loss, jnp.mean(qs)
         a2, logp2 = act(st.policy, b.s2, b.z, key)
-        q2 = jnp.min(q.apply(st.q_target, b.s2, b.z, a2), axis=0) - alpha_of(st) * logp2
+        q2 = jnp.min(q.apply(st.critic_target, b.s2, b.z, a2), axis=0) - alpha_of(st) * logp2
         target = jax.lax.stop_gradient(b.r + c.discount * (1.0 - b.done) * q2)
-        qs = q.apply(qp, b.s, b.z, b.a)
+        qs = q.apply(cp, b.s, b.z, b.a)
         return 0.5 * jnp.mean(jnp.sum((qs - target) ** 2, axis=0)), jnp.mean(qs)
 
     @jax.named_scope("smm.actor")
     def actor_loss(pp, st, b: Batch, key):
-        a, logp = act(pp, b.s, b.z, key)
-        qmin = jnp.min(q.apply(st.q, b.s, b.z, a), axis=0)
-        return jnp.mean(alpha_of(st) * logp - qmin), logp
+        mean, log_std = policy.apply(pp, b.s, b.z)
+        a, logp = sample_action(mean, log_std, key)
+        qmin = jnp.min(q_values(st.critic, b.s, b.z, a), axis=0)
+        reg = c.policy_reg * (jnp.mean(mean ** 2) + jnp.mean(log_std ** 2))
+        return jnp.mean(alpha_of(st) * logp - qmin) + reg, logp
 
     @jax.named_scope("smm.sac")
     def update(st: SACState, b: Batch, key):
         kc, ka = jax.random.split(key)
         # Both gradients from the same parameters (as rlkit's SAC, the released code's base).
-        (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.q, st, b, kc)
+        (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.critic, st, b, kc)
         (lp, logp), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
         gq, gp = networks.after_all((gq, gp))   # no parameter copied before its in-place step
         with jax.named_scope("smm.adam"):
-            upd, q_opt_state = q_opt.update(gq, st.q_opt, st.q)
-            st = st.replace(q=optax.apply_updates(st.q, upd), q_opt=q_opt_state)
+            upd, c_opt_state = critic_opt.update(gq, st.critic_opt, st.critic)
+            st = st.replace(critic=optax.apply_updates(st.critic, upd), critic_opt=c_opt_state)
             upd, p_opt_state = policy_opt.update(gp, st.policy_opt, st.policy)
             st = st.replace(policy=optax.apply_updates(st.policy, upd), policy_opt=p_opt_state)
         entropy = -jnp.mean(logp)
@@ -113,8 +146,9 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
             upd, a_opt_state = alpha_opt.update(ga, st.alpha_opt, st.log_alpha)
             st = st.replace(log_alpha=optax.apply_updates(st.log_alpha, upd), alpha_opt=a_opt_state)
         with jax.named_scope("smm.target"):
-            st = st.replace(q_target=optax.incremental_update(st.q, st.q_target, c.tau))
+            online = st.critic["v"] if v1 else st.critic
+            st = st.replace(critic_target=optax.incremental_update(online, st.critic_target, c.tau))
         return st, {"critic_loss": lq, "actor_loss": lp, "alpha_loss": la, "alpha": alpha_of(st),
                     "q_mean": qmean, "action_entropy": entropy}
 
-    return SAC(policy, q, init, update, act)
+    return SAC(policy, q, init, update, act, q_values)

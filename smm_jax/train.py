@@ -1,7 +1,7 @@
 """``make_train(config, env) -> train(key) -> (TrainState, metrics)``: a whole SMM run as one scan.
 
 One *step* acts in all ``num_envs`` envs at once, stores the transitions, counts the new states in
-the visitation histogram and then does ``updates_per_step`` gradient updates, each: sample a batch
+the visitation histogram and then does ``updates_per_env_step * num_envs`` gradient updates, each: sample a batch
 -> VAE step (if q is the VAE) -> pseudo-reward (with d before its step) -> d step -> SAC step. An
 *epoch* is a ``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. The first
 ``learning_starts`` env steps act uniformly at random, and updates start once that many (and at
@@ -148,7 +148,7 @@ def make_train(cfg: config_lib.Config, env=None):
         raise config_lib.ConfigError(
             f"train.learning_starts must be < train.total_env_steps ({n_epochs * t.steps_per_epoch} in whole "
             f"epochs), or nothing is learned; got {t.learning_starts} (at least one batch, {warm} steps)")
-    N, K, U, B = t.num_envs, c.num_skills, t.updates_per_step, t.batch_size
+    N, K, U, B = t.num_envs, c.num_skills, t.updates_per_vector_step, t.batch_size
     H = c.history_size
     steps_per_epoch = t.steps_per_epoch // N
     capacity = min(t.buffer_capacity, t.total_env_steps)
@@ -194,7 +194,8 @@ def make_train(cfg: config_lib.Config, env=None):
         return jnp.where(use, slot, H).astype(jnp.int32)
 
     def act(ts: TrainState, key, learning):
-        """pi(a|s,z) of each env's acting policy; uniform random actions before learning_starts."""
+        """pi(a|s,z) of each env's acting policy; before learning_starts the (untrained) policy acts, or
+        uniform random actions with ``train.warmup_actions = "uniform"``."""
         obs = ts.env_state.obs
         k_pi, k_rand = jax.random.split(key)
         z1 = jax.nn.one_hot(ts.z, K)
@@ -204,6 +205,8 @@ def make_train(cfg: config_lib.Config, env=None):
             a = a_all[ts.actor, jnp.arange(N)]
         else:
             a, _ = sac.act(ts.sac.policy, obs, z1, k_pi)
+        if t.warmup_actions == "policy":
+            return a
         return jnp.where(learning, a, jax.random.uniform(k_rand, (N, act_size), minval=-1.0, maxval=1.0))
 
     @jax.named_scope("smm.env_step")
@@ -216,7 +219,7 @@ def make_train(cfg: config_lib.Config, env=None):
         s2, done, trunc = nstate.obs, nstate.done, nstate.info["truncation"]
         r_env = nstate.reward
         transition = {"s": ts.env_state.obs, "z": ts.z, "a": a, "r_env": r_env, "s2": s2,
-                      "done": done * (1.0 - trunc), "truncation": trunc}
+                      "done": done * (1.0 - trunc) if t.bootstrap_time_limit else done, "truncation": trunc}
         buffer = replay.add(ts.buffer, transition)
         visits = histogram.observe(ts.visits, s2, ts.z)
         ep_return = ts.ep_return + r_env
@@ -254,15 +257,16 @@ def make_train(cfg: config_lib.Config, env=None):
         idx, key = rows_and_key
         b = replay.take(ts.buffer, idx)
         m = {}
+        s_scored = b[c.reward_state]     # the state q(s|z) and d(z|s) score: s (released) or s'
         vae_state = ts.vae
         if q.kind == "vae":
             k_vae, key = jax.random.split(key)
-            log_q_before = vae_log_prob(ts.vae, b["s2"], b["z"])
-            vae_state, vm = vae_update(ts.vae, b["s2"], b["z"], k_vae)
+            log_q_before = vae_log_prob(ts.vae, s_scored, b["z"])
+            vae_state, vm = vae_update(ts.vae, s_scored, b["z"], k_vae)
             m.update(vm)
-            log_q = vae_log_prob(vae_state, b["s2"], b["z"])
+            log_q = vae_log_prob(vae_state, s_scored, b["z"])
         else:
-            log_q = histogram.log_prob(ts.visits, b["s2"], b["z"], q.count_floor)
+            log_q = histogram.log_prob(ts.visits, s_scored, b["z"], q.count_floor)
         icm_state = ts.icm
         if bc.kind == "count":
             bonus = count_bonus(histogram.marginal_count(ts.visits, b["s2"]))
@@ -281,7 +285,7 @@ def make_train(cfg: config_lib.Config, env=None):
             m.update(im)
         disc, disc_opt_state = ts.disc, ts.disc_opt
         if K > 1:
-            x = b["s2"][..., disc_axes]
+            x = s_scored[..., disc_axes]
 
             @jax.named_scope("smm.d")
             def disc_loss(p):

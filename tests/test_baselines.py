@@ -62,7 +62,7 @@ def test_icm_bonus_decreases_on_repeated_transitions():
 def test_each_baseline_trains_on_the_shared_trainer(method):
     cfg = override(default_config("two_state", method), {
         "train.total_env_steps": 2000, "train.steps_per_epoch": 500, "train.learning_starts": 500,
-        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_step": 1, "sac.hidden": (16, 16),
+        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25, "sac.hidden": (16, 16),
         "bonus.icm_hidden": (16, 16), "density.vae_hidden": 16, "density.vae_code": 8})
     assert cfg.smm.num_skills == 1 and cfg.smm.state_entropy_coeff == 0.0 and cfg.bonus.kind == method
     ts, m = jax.jit(make_train(cfg, envs.make("two_state")))(jax.random.key(0))

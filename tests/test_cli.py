@@ -16,7 +16,7 @@ from smm_jax.runs import MetricsLog, read_metrics
 
 TINY = ["--env", "two_state", "--set", "train.total_env_steps=2560", "--set", "train.steps_per_epoch=512",
         "--set", "train.learning_starts=512", "--set", "sac.hidden=[32,32]", "--set", "smm.disc_hidden=[32,32]",
-        "--set", "train.updates_per_step=1", "--checkpoint-every", "2", "--quiet"]
+        "--set", "train.updates_per_env_step=0.125", "--checkpoint-every", "2", "--quiet"]
 
 
 @pytest.fixture(scope="session", autouse=True)

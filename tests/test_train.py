@@ -8,7 +8,7 @@ from envs.two_state import state_marginal
 from smm_jax import default_config, make_train, override, stack
 
 TINY = {"train.total_env_steps": 3000, "train.steps_per_epoch": 500, "train.learning_starts": 500,
-        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_step": 1,
+        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
         "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16), "smm.num_skills": 2}
 
 
@@ -160,11 +160,15 @@ def test_vmap_sweeps_a_learning_rate(tiny):
 
 @pytest.mark.slow
 def test_two_state_smm_reaches_uniform_and_sac_stays_at_the_random_marginal():
-    """Fig. 5: SMM's state marginal -> 50/50; max-action-entropy SAC -> about 40/60."""
+    """Fig. 5: SMM maximising state entropy (C.2's wording: no action entropy) -> 50/50;
+    max-action-entropy SAC -> about 40/60. (SMM on SAC with alpha 1 lands between the two; the
+    figure's rerun, issue 34, measures it.)"""
     env = envs.make("two_state")
     p_a = {}
     for method in ("smm", "sac"):
         cfg = default_config("two_state", method=method)        # 20k env steps, K = 1
+        if method == "smm":
+            cfg = override(cfg, {"sac.action_entropy": False})
         m = jax.jit(make_train(cfg, env))(jax.random.key(0))[1]
         last = m["obs_mean"][-len(m["obs_mean"]) // 4:, 0]       # P(A), last quarter of training
         p_a[method] = float(np.mean(last))

@@ -66,21 +66,33 @@ def _tiny_batch(n, r, done):
 
 
 def test_sac_critic_learns_the_terminal_reward_and_alpha_follows_entropy():
-    c = SACConfig(hidden=(32, 32), learning_rate=3e-3, alpha_learning_rate=3e-2, target_entropy=-5.0)
+    c = SACConfig(hidden=(32, 32), learning_rate=3e-3, alpha_learning_rate=3e-2, target_entropy=-5.0,
+                  learn_alpha=True)
     sac = make_sac(c, obs_size=1, action_size=1, num_skills=1)
     st = sac.init(jax.random.key(0))
     upd = jax.jit(sac.update)
     b = _tiny_batch(64, r=2.0, done=1.0)       # terminal transitions: Q* = r exactly
     for i in range(400):
         st, m = upd(st, b, jax.random.key(i))
-    q = sac.q.apply(st.q, b.s, b.z, b.a)
+    q = sac.q_values(st.critic, b.s, b.z, b.a)
     np.testing.assert_allclose(np.asarray(q), 2.0, atol=0.1)
     # entropy (about 1) is above the target (-5): alpha must have gone down from 1
     assert float(m["alpha"]) < 0.5
+    # the default (the paper's entropy scale) keeps alpha at init_alpha whatever the entropy
+    fixed = make_sac(c.replace(learn_alpha=False), obs_size=1, action_size=1, num_skills=1)
+    st = fixed.init(jax.random.key(0))
+    for i in range(20):
+        st, m = jax.jit(fixed.update)(st, b, jax.random.key(i))
+    assert float(m["alpha"]) == 1.0 and float(m["alpha_loss"]) == 0.0
 
 
-def test_sac_bootstraps_through_time_limits_and_no_entropy_mode():
-    c = SACConfig(hidden=(32, 32), learning_rate=3e-3, discount=0.5, action_entropy=False, tau=0.05)
+@pytest.mark.parametrize("variant", ["v1", "twin_q"])
+def test_sac_bootstraps_when_not_done_and_no_entropy_mode(variant):
+    """Never-terminal transitions of reward 1 at discount 0.5: Q(s, a) tends to about 2 (exactly 2
+    where the policy's actions share a's value; the replayed action is the only one fitted), far
+    from the 1 of a cut bootstrap."""
+    c = SACConfig(hidden=(32, 32), learning_rate=3e-3, discount=0.5, action_entropy=False, tau=0.05,
+                  variant=variant)
     sac = make_sac(c, obs_size=1, action_size=1, num_skills=1)
     st = sac.init(jax.random.key(1))
     upd = jax.jit(sac.update)
@@ -88,7 +100,7 @@ def test_sac_bootstraps_through_time_limits_and_no_entropy_mode():
     for i in range(1500):
         st, m = upd(st, b, jax.random.key(i))
     assert float(m["alpha"]) == 0.0
-    np.testing.assert_allclose(np.asarray(sac.q.apply(st.q, b.s, b.z, b.a)), 2.0, atol=0.15)
+    np.testing.assert_allclose(np.asarray(sac.q_values(st.critic, b.s, b.z, b.a)), 2.0, atol=0.25)
 
 
 def test_override_parses_checks_and_suggests():
@@ -108,7 +120,7 @@ def test_override_parses_checks_and_suggests():
     with pytest.raises(ConfigError, match="method must be one of"):
         default_config("two_state", method="ppo")
     assert from_dict(to_dict(cfg)) == cfg
-    assert "train.updates_per_step" in keys(cfg) and "env.start_state" in keys(cfg)
+    assert "train.updates_per_env_step" in keys(cfg) and "env.start_state" in keys(cfg)
 
 
 def test_stack_rejects_static_fields():
@@ -124,13 +136,15 @@ def test_target_distribution_and_distances_on_the_star_grid():
     from smm_jax.evaluate import distances_to_target, hall_fractions, target_distribution
     from smm_jax.train import grid_of
 
-    cfg = default_config("point_star")
+    cfg = override(default_config("point_star"), {"density.bin_width": 0.25})   # halls cut finely
     env = envs.make("point_star")
     grid = grid_of(cfg, env)
     p = np.asarray(target_distribution(cfg, env, grid))
     assert p.sum() == pytest.approx(1.0, rel=1e-5)
-    # goal cells are exp(reward_scale * 1/3) times likelier than other free cells; walls get 0
-    assert p.max() / p[p > 0].min() == pytest.approx(np.exp(10.0 / 3), rel=1e-4)
+    # a goal's states are exp(reward_scale * 1/3) times likelier than other free states; walls get 0
+    full = np.median(p[p > 0])                    # a cell wholly in free space, away from the goals
+    assert p.max() / full == pytest.approx(np.exp(10.0 / 3), rel=1e-4)
+    assert p.min() == 0.0 and float(np.sum(p > 0)) < p.size
     tv, kl = distances_to_target(jnp.asarray(p), jnp.asarray(p))
     assert float(tv) < 1e-6 and abs(float(kl)) < 1e-6
     one = np.zeros_like(p)
@@ -201,10 +215,11 @@ def test_profile_step_summarises_a_kept_trace(tmp_path):
 def test_benchmark_unroll_substeps_keeps_the_physics():
     """benchmarks.common.unroll_substeps (an A/B of the physics substep loop) steps point_star to
     the same states as the env's own scan."""
-    import envs
     from benchmarks.common import unroll_substeps
 
-    plain, unrolled = envs.make("point_star"), unroll_substeps(envs.make("point_star"))
+    from envs.point_mjx import PointStarMJX   # the MJX point (point_star's Box2D point has no substeps)
+
+    plain, unrolled = PointStarMJX(), unroll_substeps(PointStarMJX())
     a = jnp.array([0.7, -0.4])
 
     def run(env):

@@ -20,7 +20,7 @@ if [ "$(left)" -gt 100 ]; then
 fi
 if [ "$(left)" -gt 80 ]; then
   timeout $(( $(left) - 10 )) python3 -m benchmarks.seed_scaling --seeds 1 64 --set train.num_envs=16 \
-    train.updates_per_step=1 train.steps_per_epoch=1024 2>&1 | grep -v Warning | tee "$OUT/scaling.log"
+    train.updates_per_env_step=0.0625 train.steps_per_epoch=1024 2>&1 | grep -v Warning | tee "$OUT/scaling.log"
 fi
 cp benchmarks/RESULTS.md "$OUT/"
 find benchmarks/results -name "*.json" -newer "$marker" -print0 | tar czf "$OUT/json.tgz" --null -T -

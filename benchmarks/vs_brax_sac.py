@@ -115,8 +115,12 @@ def run_brax(env, episode_length, a):
 def smm_config(method: str, k: int, a):
     """smm-jax's side of the comparison (also ab_variants'): point_star's config for ``method`` with K
     skills, histogram q, a.hidden x a.hidden nets (d too), a.num_envs, a.batch_size,
-    a.updates_per_step, a.learning_starts, and a.epochs + 1 epochs of a.steps_per_epoch."""
+    a.updates_per_step, a.learning_starts, and a.epochs + 1 epochs of a.steps_per_epoch; SAC as
+    brax's (twin Q, learned alpha, no policy penalty, random actions while the replay fills,
+    bootstrapping through time limits) rather than the protocol's v1, so both do the same work."""
     return override(default_config("point_star", method), {
+        "sac.variant": "twin_q", "sac.policy_reg": 0.0, "sac.learn_alpha": True,
+        "train.warmup_actions": "uniform", "train.bootstrap_time_limit": True,
         "smm.num_skills": k, "density.kind": "histogram",
         "train.num_envs": a.num_envs, "train.updates_per_env_step": a.updates_per_step / a.num_envs,
         "train.batch_size": a.batch_size, "sac.hidden": (a.hidden, a.hidden),

@@ -1,10 +1,9 @@
 """Fig. 5 (App. C.2): state marginal P(A) over training on the two-state MDP, SMM (K=1) vs SAC.
 
 SAC (max action entropy, no reward) acts uniformly at random, whose state marginal is ~40/60; SMM
-should reach 50/50. SMM runs twice: on SAC with the protocol's action entropy (alpha 1, App. D's
-"all entropy scales 1"), and maximising state entropy alone (``sac.action_entropy=false``), as C.2
-words it ("a policy that maximizes *state* entropy"). SAC and the first SMM differ only in the SMM
-coefficients, so they run as one program with the same seeds; the second is its own program.
+should reach 50/50. SMM maximises H[s] + alpha H[a|s], so it runs at the protocol's alpha = 1 (App.
+D's "all entropy scales 1") and at alpha = 0.1, where the state entropy weighs more. All differ only
+in pytree leaves (coefficients, alpha), so they run as one program with the same seeds.
 """
 from __future__ import annotations
 
@@ -22,6 +21,7 @@ SCALES = {
 SEEDS = {"smoke": 2, "paper": 20}
 METHODS = {  # label -> leaf overrides on the SMM config (K = 1)
     "SMM (K=1)": {},
+    "SMM (K=1), alpha 0.1": {"sac.init_alpha": 0.1},
     "SAC": {"smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
             "smm.latent_entropy_coeff": 0.0},
 }
@@ -47,9 +47,6 @@ def main(argv=None):
         f"{list(cfg.sac.hidden)}), P(A) = fraction of visited states that are A in an epoch "
         f"({cfg.train.steps_per_epoch} steps); 'final' = mean over the last quarter of epochs.")
     g = rep.add(common.run_group(cfg, METHODS, args.seeds))
-    only_state = override(cfg, {"sac.action_entropy": False})
-    g2 = rep.add(common.run_group(only_state, {"SMM (K=1), state entropy only": {}}, args.seeds))
-    g = {**g, "metrics": {**g["metrics"], **g2["metrics"]}}
     header = ["method", "final P(A) [95% CI]", "distance from 0.5", "first-epoch P(A)", "seeds"]
     rows, curves = [], {}
     for label, m in g["metrics"].items():

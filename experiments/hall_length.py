@@ -94,7 +94,7 @@ def main(argv=None):
         f"point_star, 3 halls, goal_probs (1, 0, 0) (p* on hall 0's goal), hall lengths {list(xs)}, "
         f"{epochs} epochs of 1000 env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} "
         f"updates per env step, nets {list(base.sac.hidden)}, reward scale {base.smm.reward_scale:g}, "
-        f"{base.train.learning_starts} warm-up steps of random actions); 'reached' = hall 0's goal "
+        f"{base.train.learning_starts} warm-up steps ({base.train.warmup_actions} actions)); 'reached' = hall 0's goal "
         "region was entered at least once during training. Baselines (SAC + coeff x bonus): "
         + ", ".join(f"{n} coeff {METHOD_DEFAULTS[n]['bonus.coeff']:g}" for n in ("count", "pseudocount", "icm"))
         + " (count: 1/sqrt(N(s)) from the visitation histogram; pseudocount: from the VAE's "

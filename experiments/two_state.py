@@ -59,7 +59,7 @@ def main(argv=None):
                      args.seeds])
     rows.append(["uniform-random policy (exact)", f"{random_pa:.3f}", f"{abs(random_pa - 0.5):.3f}", "", ""])
     rows.append(["target (uniform marginal)", "0.500", "0.000", "", ""])
-    rep.write(header, rows, notes=["epoch 1 is mostly random-action warm-up "
+    rep.write(header, rows, notes=[f"epoch 1 is mostly warm-up ({cfg.train.warmup_actions} actions) "
                                    f"({cfg.train.learning_starts} steps)"])
 
     fig, (ax,) = common.figure()

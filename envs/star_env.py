@@ -4,7 +4,8 @@ A subclass sets ``self.star`` (a ``Star``), keeps the agent's xy in ``q[:2]`` an
 and ``reset``; both check MuJoCo's ``jacobian`` option with ``check_jacobian``. ``pipeline_init``
 is brax's MJX init without ``mjx.forward`` (``envs.mjx_init``). The reward is r_goal(xy); metrics
 (per-env scalars) are goal, x, y and hall, merged into the metrics already in the state so brax
-wrappers keep theirs. Episodes never terminate (done = 0); they end by time limit.
+wrappers keep theirs. The step never terminates (done = 0): episodes end by time limit, unless a
+subclass sets done (the Ant, when its torso leaves the healthy height range).
 """
 from __future__ import annotations
 

@@ -81,11 +81,13 @@ def hall_fractions(counts, env, grid):
 
 
 def make_rollout(cfg, env, horizon: int | None = None):
-    """``rollout(params, actor, z, key) -> (obs (E, T, obs), goal (E, T), reward (E, T))``.
+    """``rollout(params, actor, z, key) -> (obs (E, T, obs), goal (E, T), reward (E, T), alive (E, T))``.
 
     ``params`` is a stack of policy params with a leading axis; episode e acts with
     ``params[actor[e]]`` and skill ``z[e]``; actions are sampled (the stochastic policy whose state
-    marginal was trained)."""
+    marginal was trained). ``alive`` is 1 up to and including the step that ends the episode (an env
+    that terminates, as ant_star does) and 0 after it, where the scan keeps stepping; the goal is
+    then -1 and the reward 0, so the steps after a termination count nowhere."""
     K = cfg.smm.num_skills
     T = env.default_episode_length if horizon is None else horizon
     sac = make_sac(cfg.sac, env.observation_size, env.action_size, K)
@@ -95,12 +97,15 @@ def make_rollout(cfg, env, horizon: int | None = None):
         state = env.reset(k_reset)
         z1 = jax.nn.one_hot(z, K)
 
-        def step(state, k):
+        def step(carry, k):
+            state, alive = carry
             a, _ = sac.act(params, state.obs, z1, k)
             state = env.step(state, a)
-            return state, (state.obs, state.metrics["goal"].astype(jnp.int32), state.reward)
+            goal = jnp.where(alive, state.metrics["goal"].astype(jnp.int32), -1)
+            out = (state.obs, goal, jnp.where(alive, state.reward, 0.0), alive.astype(jnp.float32))
+            return (state, alive & (state.done == 0)), out
 
-        _, out = jax.lax.scan(step, state, jax.random.split(k_act, T))
+        _, out = jax.lax.scan(step, (state, jnp.ones((), bool)), jax.random.split(k_act, T))
         return out
 
     def rollout(params, actor, z, key):
@@ -134,13 +139,11 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
         z = jnp.concatenate([jnp.repeat(jnp.arange(K), E), jax.random.randint(k_mix, (E,), 0, K),
                              jax.random.randint(k_hist_z, (E,), 0, K)]).astype(jnp.int32)
         actor = jnp.concatenate([jnp.full(((K + 1) * E,), current, jnp.int32), hist_actor])
-        obs, goal, reward = rollout(params, actor, z, k_roll)          # (G*E, T, ...)
+        obs, goal, reward, alive = rollout(params, actor, z, k_roll)   # (G*E, T, ...)
         G = K + 2
-        obs = obs.reshape((G, E) + obs.shape[1:])
-        goal = goal.reshape((G, E) + goal.shape[1:])
-        reward = reward.reshape((G, E) + reward.shape[1:])
+        obs, goal, reward, alive = (x.reshape((G, E) + x.shape[1:]) for x in (obs, goal, reward, alive))
         idx = histogram.bin_index(grid, obs)                            # (G, E, T)
-        counts = jax.vmap(lambda i: jnp.zeros(grid.num_bins).at[i.ravel()].add(1.0))(idx)
+        counts = jax.vmap(lambda i, w: jnp.zeros(grid.num_bins).at[i.ravel()].add(w.ravel()))(idx, alive)
         if num_goals > 0:
             entered = jnp.any(goal[..., None] == jnp.arange(num_goals), axis=2)   # (G, E, goals)
             coverage = jnp.mean(entered.astype(jnp.float32), axis=1)
@@ -159,7 +162,7 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
                 "goals_reached": jnp.sum(coverage[g] > 0),
                 "entropy": entropy(counts[g]),
                 "episode_return": jnp.mean(jnp.sum(reward[g], axis=-1)),
-                "xy": obs[g][..., xy_axes],
+                "xy": jnp.where(alive[g][..., None] > 0, obs[g][..., xy_axes], jnp.nan),
             }
         return out
 

@@ -168,7 +168,8 @@ def plot_heatmaps(visits: np.ndarray, grid, path, star=None, title: str = "", se
 
 def plot_trajectories(trajectories: dict[str, np.ndarray], path, grid=None, star=None, title: str = "",
                       max_episodes: int = 8) -> str:
-    """Top-down trajectories, one panel per group: ``{name: xy (episodes, T, 2)}``."""
+    """Top-down trajectories, one panel per group: ``{name: xy (episodes, T, 2)}`` (NaN where an
+    episode has ended)."""
     plt = _plt()
     names = list(trajectories)
     cols = min(4, len(names))
@@ -183,7 +184,9 @@ def plot_trajectories(trajectories: dict[str, np.ndarray], path, grid=None, star
             star.draw(ax, goal_labels=False)
         for e in range(min(max_episodes, xy.shape[0])):
             ax.plot(xy[e, :, 0], xy[e, :, 1], lw=0.8, color=cmap(e / max(1, max_episodes - 1)), alpha=0.8)
-            ax.plot(xy[e, -1, 0], xy[e, -1, 1], "o", ms=2.5, color=cmap(e / max(1, max_episodes - 1)))
+            last = np.flatnonzero(np.isfinite(xy[e, :, 0]))     # NaN after an episode's termination
+            if last.size:
+                ax.plot(xy[e, last[-1], 0], xy[e, last[-1], 1], "o", ms=2.5, color=cmap(e / max(1, max_episodes - 1)))
         if star is None and grid is not None:
             (x0, x1), (y0, y1) = (grid.extent + ((0.0, 1.0),))[:2]
             ax.set_xlim(x0, x1)

@@ -11,7 +11,8 @@ from smm_jax import default_config, make_train, override
 from smm_jax.adapt import make_finetune, pz_posterior
 from smm_jax.evaluate import make_evaluate
 
-# the default config (8 envs, 2 updates per step) with small nets, 20k env steps, 3 seeds vmapped
+# the default config (the protocol: 8 envs, 1 update per env step) with small nets, 20k env steps,
+# 3 seeds vmapped
 POINT_STAR_SHORT = {"train.total_env_steps": 20_000, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)}
 
 
@@ -25,13 +26,19 @@ def point_star_runs():
 
 
 @pytest.mark.slow
-def test_point_star_smm_mixture_covers_more_of_the_maze_than_sac(point_star_runs):
-    """Same env steps and seeds: SMM (K = 4) visits many more distinct xy bins than SAC."""
-    bins = {method: (np.asarray(ts.visits.counts).sum(1) > 0).sum(-1) for method, (ts, _) in point_star_runs.items()}
-    print(f"distinct 0.5 m bins visited per seed: SMM K=4 {bins['smm']}, SAC {bins['sac']}")
-    # measured (keys from key 0, 2 CPU cores, conftest's XLA flags, SAC as of ea45e9c): SMM 152/180/150,
-    # SAC 52/56/64 (XLA's default flags: SMM 156/177/135, SAC 52/57/63)
-    assert bins["smm"].min() > 1.8 * bins["sac"].max()
+def test_point_star_smm_mixture_spreads_its_visits_more_evenly_than_sac(point_star_runs):
+    """Same env steps and seeds: SMM (K = 4) visits the maze's 1 m bins more evenly (higher entropy
+    of the visit histogram) than SAC, which piles its visits into the goal it found. (Under the
+    released dynamics random actions reach every bin within 20k steps, so both visit all of them.)"""
+    h = {}
+    for method, (ts, _) in point_star_runs.items():
+        c = np.asarray(ts.visits.counts, float).sum(1)                   # (seeds, bins), all skills
+        p = c / c.sum(-1, keepdims=True)
+        h[method] = -np.sum(np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0), -1)
+    print(f"visit entropy (nats) per seed: SMM K=4 {np.round(h['smm'], 3)}, SAC {np.round(h['sac'], 3)}")
+    # measured (keys from key 0, 2 CPU cores, conftest's XLA flags): SMM 3.48 / 3.27 / 3.85, SAC
+    # 3.17 / 3.16 / 2.60
+    assert h["smm"].mean() > h["sac"].mean() + 0.25
 
 
 def test_posterior_moves_mass_to_successful_skills():
@@ -43,7 +50,11 @@ def test_posterior_moves_mass_to_successful_skills():
 
 
 @pytest.mark.slow
-def test_finetuning_reaches_a_goal_smm_covered_and_posterior_concentrates(point_star_runs):
+def test_adaptation_reaches_a_goal_smm_covered_and_posterior_concentrates(point_star_runs):
+    """The released code's test-time protocol: p(z) moves to the skills that reached the goal, and
+    the trained policy acts on that p(z) with no gradient updates; it enters the goal within the
+    first few episodes for every key. (With SAC updates on the sparse goal reward at alpha 1, 3 of
+    these 8 keys found it within 10 episodes: the updates first wash the skill out.)"""
     cfg = override(default_config("point_star", "smm"), POINT_STAR_SHORT)
     K, E = cfg.smm.num_skills, 8
     ts = jax.tree.map(lambda x: x[0], point_star_runs["smm"][0])        # seed 0's trained state
@@ -60,8 +71,9 @@ def test_finetuning_reaches_a_goal_smm_covered_and_posterior_concentrates(point_
     assert np.all(np.diff(p[order]) >= -1e-6)               # more success, more mass
     assert p.max() > 1.2 / K and p.min() < 1 / K            # moved away from uniform, towards the best
     episodes = 10
-    ft = jax.jit(make_finetune(cfg, goal, episodes=episodes, num_envs=2))
-    _, first, m = ft(ts, logits, jax.random.key(2))
-    print(f"fine-tuning on goal {goal}: first success in episode {int(first)} of {episodes}")
-    assert int(first) <= episodes
-    assert float(np.asarray(m["goal_hits"])[:, goal].sum()) > 0
+    ft = make_finetune(override(cfg, {"train.updates_per_env_step": 0}), goal, episodes=episodes, num_envs=2)
+    first, hits = jax.jit(jax.vmap(lambda k: ft(ts, logits, k)[1:]))(jax.random.split(jax.random.key(2), 8))
+    first = np.asarray(first)
+    print(f"adapting to goal {goal}: first success in episodes {first.tolist()} (of {episodes})")
+    assert first.max() <= 3                                  # measured: 1 or 2 for every key
+    assert np.all(np.asarray(hits["goal_hits"])[..., goal].sum(-1) > 0)

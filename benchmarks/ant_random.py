@@ -26,9 +26,6 @@ in benchmarks/RESULTS.md too (``benchmarks.common.record``).
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -36,11 +33,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
-from benchmarks.common import HERE, machine, record  # noqa: E402
+from benchmarks.common import record  # noqa: E402
 from envs.ant_star import SOLVERS  # noqa: E402
 
 
@@ -191,22 +187,6 @@ def line(name, r):
             f"{ro['steps_per_s']:.0f} steps/s at N={ro['n']} (compile {ro['compile_s']:.0f}s){tp}{err}")
 
 
-def write_json(results) -> Path:
-    """results/ant_random-<date>.json (-2, -3, ... for later runs of a day), the payload of
-    ``common.record`` without its RESULTS.md line."""
-    today = datetime.date.today().isoformat()
-    payload = {"benchmark": "ant_random", "date": today, "machine": machine(),
-               "command": " ".join([Path(sys.executable).name] + sys.argv), "results": results}
-    out, n = HERE / "results" / f"ant_random-{today}.json", 2
-    while out.exists():
-        out, n = HERE / "results" / f"ant_random-{today}-{n}.json", n + 1
-    out.parent.mkdir(exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(payload, indent=2))
-    os.replace(tmp, out)
-    return out
-
-
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", type=int, default=50, help="episodes (vmapped envs)")
@@ -247,11 +227,8 @@ def main(argv=None):
         print(line(name, results[name]), flush=True)
     if a.no_record:
         return results
-    if a.md:
-        out = record("ant_random", results, "; ".join(line(k, r) for k, r in results.items()))
-        print(f"wrote {out} and a line in benchmarks/RESULTS.md")
-    else:
-        print(f"wrote {write_json(results)}")
+    out = record("ant_random", results, "; ".join(line(k, r) for k, r in results.items()), line=a.md)
+    print(f"wrote {out}" + (" and a line in benchmarks/RESULTS.md" if a.md else ""))
     return results
 
 

@@ -194,9 +194,9 @@ def switched(*names):
             setattr(module, attr, old)
 
 
-def record(name: str, results: dict, summary: str) -> Path:
+def record(name: str, results: dict, summary: str, line: bool = True) -> Path:
     """Writes results/NAME-<date>.json (NAME-<date>-<n>.json for the n-th run of a day, so an
-    earlier run is never overwritten) and appends one line to RESULTS.md."""
+    earlier run is never overwritten) and, unless ``line`` is False, appends one line to RESULTS.md."""
     today = datetime.date.today().isoformat()
     command = " ".join([Path(sys.executable).name] + sys.argv)
     if os.environ.get("XLA_FLAGS"):      # part of what was measured (e.g. a command-buffer A/B)
@@ -211,6 +211,8 @@ def record(name: str, results: dict, summary: str) -> Path:
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(payload, indent=2))
     os.replace(tmp, out)
+    if not line:
+        return out
     md = HERE / "RESULTS.md"
     if not md.exists():
         md.write_text("# Benchmark results\n\nOne line per run: date | benchmark | machine | command | numbers.\n"

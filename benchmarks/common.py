@@ -72,8 +72,8 @@ def unroll_substeps(env):
 
 def _copy_params():
     """networks.after_all (every optimizer write after every read of the old parameters, so XLA
-    need not copy them per update) made the identity: the trainer as it was before it. On an
-    H100 after_all is 1.04x (session 12)."""
+    need not copy them per update) made the identity: the trainer as it was before it, to measure
+    what the join buys (benchmarks/RESULTS.md has the runs)."""
     import smm_jax.networks  # noqa: PLC0415
     return smm_jax.networks, "after_all", lambda grads: grads
 
@@ -82,8 +82,8 @@ def _copied_q_input():
     """SAC's twin Q copies its input to each head instead of sharing it. A shared input makes the
     first layer's output (batch, head, hidden), transposed to (head, batch, hidden) in each Q pass
     (5 per update); copied, every layer is one batched matmul with the head axis in front. Same
-    parameters and values. On 2 CPU cores full SMM ran at 0.94x / 0.96x with it, SAC mode 1.01x /
-    1.02x (best / median epochs, ``ab_variants``, 2026-12-15); H100 1.00-1.02x (session 12)."""
+    parameters and values. Not in the package: it did not pay on a CPU or a GPU (the ``ab_variants``
+    runs in benchmarks/RESULTS.md)."""
     import flax.linen as nn  # noqa: PLC0415
 
     import smm_jax.networks  # noqa: PLC0415
@@ -102,9 +102,8 @@ def _copied_q_input():
 def _flat_opt():
     """Every ``optax.adam`` the trainer builds is ``optax.flatten(optax.adam(...))``: the gradients
     concatenated into one vector, one Adam step on it, the update split back; on a GPU fewer,
-    larger optimizer kernels. On 2 CPU cores SAC mode ran at 0.89x with it (session 10); on an
-    H100 the 8-seed million-step run at 0.95x (session 13): concatenating and splitting cost more
-    than the kernels saved."""
+    larger optimizer kernels. Not in the package: concatenating and splitting cost more than the
+    kernels saved, on a CPU and on a GPU (benchmarks/RESULTS.md)."""
     import optax  # noqa: PLC0415
     adam = optax.adam
     return optax, "adam", lambda *a, **k: optax.flatten(adam(*a, **k))
@@ -113,8 +112,8 @@ def _flat_opt():
 def _one_hot_log_d():
     """log d(z|s) picked from log_softmax by a one-hot product, whose gradient is elementwise,
     instead of ``take_along_axis``, whose gradient is a scatter-add into zeros (two kernels on a
-    GPU). Same values up to rounding. On 2 CPU cores 668 vs 672 us per d update (session 12); on an
-    H100 the 8-seed million-step run at 1.00x (session 13)."""
+    GPU). Same values up to rounding. Not in the package: no measurable difference on a CPU or a
+    GPU (benchmarks/RESULTS.md)."""
     import jax.numpy as jnp  # noqa: PLC0415
 
     import smm_jax.train  # noqa: PLC0415
@@ -127,8 +126,7 @@ def _one_hot_log_d():
 def _per_leaf_metrics():
     """The scans' metric sums kept per metric leaf (``tree.map(add)``, one small kernel per leaf on
     a GPU) instead of one flat vector (``smm_jax.train.summed_scan``): the trainer as it was
-    before session 13. Same values. On an H100 the 8-seed million-step run at 0.97x (session 13);
-    on 2 CPU cores 0.98-1.01x."""
+    before ``summed_scan``, to measure what that buys (benchmarks/RESULTS.md). Same values."""
     import smm_jax.train  # noqa: PLC0415
 
     def summed_scan(body, carry, zeros, xs=None, length=None):

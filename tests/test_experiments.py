@@ -9,8 +9,8 @@ presets train in test_baselines.py; ICM is the one with its own nets), ablation 
 action entropy" group (a mixture with action entropy trains in num_halls), num_halls at K=2 only
 (its K=1 group is hall_length's but for goal_probs). They share a persistent compilation cache:
 ablation's {SAC, SMM K=1} program is hall_length's, so it runs after hall_length in the same worker
-(measured: 12 s instead of ~40 s). The XLA flags of conftest.py reach the subprocesses through the
-environment (they halve compile times). Alone on 2 cores (session 17): 140 s wall, 248 s CPU.
+and compiles from the cache. The XLA flags of conftest.py reach the subprocesses through the
+environment (they make compiling faster).
 """
 import os
 import subprocess

@@ -119,11 +119,7 @@ class AntStar(StarPipelineEnv):
             "opt.ls_iterations": ls_iterations,
         })
         super().__init__(sys=sys, backend="mjx", n_frames=n_frames)
-        self.num_goals = num_halls
-        self.default_episode_length = episode_length
-        self.density_axes = (0, 1)
-        xmin, xmax, ymin, ymax = self.star.bounds
-        self.density_bounds = ((xmin, xmax), (ymin, ymax))
+        vars(self).update(self.star.env_attributes(episode_length))
         self._reset_noise = reset_noise
         self._terminate = terminate
         self.healthy_z_range = (float(hz[0]), float(hz[1]))

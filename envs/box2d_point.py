@@ -127,7 +127,7 @@ def _first_impact(w: Walls, x, d):
     """Earliest fraction t in [0, 1] of the move x -> x + d at which the centre comes within
     TOI_DISTANCE of a face or a corner, and the wall normal there (t = inf: no impact)."""
     inf = jnp.float32(jnp.inf)
-    dist = jnp.sum((x - w.a) * w.normal, -1)
+    dist, _ = _face_distance(w, x)
     dn = w.normal @ d
     t_face = jnp.maximum((dist - TOI_DISTANCE) / jnp.where(dn < 0, -dn, 1.0), 0.0)
     hit = x + t_face[:, None] * d

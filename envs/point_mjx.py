@@ -113,12 +113,8 @@ class PointStarMJX(StarPipelineEnv):
         sys = mjcf.loads(self.xml)
         sys = sys.tree_replace({"opt.solver": mujoco.mjtSolver.mjSOL_NEWTON})
         super().__init__(sys=sys, backend="mjx", n_frames=n_frames)
-        self.num_goals = num_halls
-        self.default_episode_length = episode_length
+        vars(self).update(self.star.env_attributes(episode_length))
         self.obs_velocity = obs_velocity
-        self.density_axes = (0, 1)
-        xmin, xmax, ymin, ymax = self.star.bounds
-        self.density_bounds = ((xmin, xmax), (ymin, ymax))
         self.top_speed = force / damping
         self._reset_noise = reset_noise
 

@@ -98,12 +98,8 @@ class PointStar(Env):
             self.top_speed = self.params.max_translation / self.params.dt
             self.walls = box2d_point.Walls.of(self.star)
             self._reset_noise = float(given.get("reset_noise", 0.0))
-        self.num_goals = num_halls
-        self.default_episode_length = episode_length
+        vars(self).update(self.star.env_attributes(episode_length))
         self.obs_velocity = obs_velocity
-        self.density_axes = (0, 1)
-        xmin, xmax, ymin, ymax = self.star.bounds
-        self.density_bounds = ((xmin, xmax), (ymin, ymax))
 
     @staticmethod
     def _check_box2d(num_halls, hall_length, episode_length, obs_velocity, given):

@@ -151,6 +151,13 @@ class Star:
             out.append((centre, np.array([length / 2 + ext, t / 2]), float(math.atan2(d[1], d[0]))))
         return out
 
+    def env_attributes(self, episode_length: int) -> dict:
+        """What the trainer reads from an env in this maze (envs/__init__.py's contract): one goal
+        per hall, q and d on the agent's xy (observation axes 0 and 1) within the maze's bounds."""
+        xmin, xmax, ymin, ymax = self.bounds
+        return {"num_goals": self.num_halls, "default_episode_length": episode_length,
+                "density_axes": (0, 1), "density_bounds": ((xmin, xmax), (ymin, ymax))}
+
     @property
     def bounds(self) -> tuple[float, float, float, float]:
         """(xmin, xmax, ymin, ymax) of the free space."""

@@ -16,9 +16,9 @@ target bootstraps from it.
 
 One update takes the critic's and the actor's gradients from the same parameters and then steps
 both (as rlkit's SAC, which the paper's released code builds on, does), rather than the actor
-seeing the just-updated critic. The two gradients are then independent, which measured faster on
-2 CPU cores (an update in ~2.0 ms instead of ~2.5-2.9 ms at 256x256, batch 128), though XLA:CPU
-does not run independent work on two cores at once (``python -m benchmarks.cpu_cores``).
+seeing the just-updated critic; neither gradient waits for the other's step. In v1 the critic's
+V target reuses the actor's sample of a ~ pi(s) and its Q there (values, not gradients), as rlkit
+does, so each update runs the policy and Q on s once.
 """
 from __future__ import annotations
 
@@ -101,13 +101,23 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         mean, log_std = policy.apply(params, s, z)
         return sample_action(mean, log_std, key)
 
+    @jax.named_scope("smm.actor")
+    def actor_loss(pp, st, b: Batch, key):
+        """alpha log pi - Q at a ~ pi(s); aux: (log pi, the min of the Q heads there), for the
+        entropy and, in v1, V's target."""
+        mean, log_std = policy.apply(pp, b.s, b.z)
+        a, logp = sample_action(mean, log_std, key)
+        qmin = jnp.min(q_values(st.critic, b.s, b.z, a), axis=0)
+        reg = c.policy_reg * (jnp.mean(mean ** 2) + jnp.mean(log_std ** 2))
+        return jnp.mean(alpha_of(st) * logp - qmin) + reg, (logp, qmin)
+
     @jax.named_scope("smm.critic")
-    def critic_loss(cp, st, b: Batch, key):
-        if v1:   # Q to r + gamma V_target(s'); V to Q(s, a~pi) - alpha log pi (rlkit's SAC)
+    def critic_loss(cp, st, b: Batch, key, logp, q_pi):
+        if v1:   # Q to r + gamma V_target(s'); V to Q(s, a~pi) - alpha log pi (rlkit's SAC), at the
+            # actor's sample, as rlkit does: one policy and one Q pass serve both losses
             target = b.r + c.discount * (1.0 - b.done) * v_of(st.critic_target, b.s2, b.z)
             qs = q.apply(cp["q"], b.s, b.z, b.a)[0]
-            a_new, logp = act(st.policy, b.s, b.z, key)
-            v_target = q.apply(st.critic["q"], b.s, b.z, a_new)[0] - alpha_of(st) * logp
+            v_target = q_pi - alpha_of(st) * logp
             v_loss = jnp.mean((v_of(cp["v"], b.s, b.z) - jax.lax.stop_gradient(v_target)) ** 2)
             return jnp.mean((qs - jax.lax.stop_gradient(target)) ** 2) + v_loss, jnp.mean(qs)
         a2, logp2 = act(st.policy, b.s2, b.z, key)
@@ -116,20 +126,13 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         qs = q.apply(cp, b.s, b.z, b.a)
         return 0.5 * jnp.mean(jnp.sum((qs - target) ** 2, axis=0)), jnp.mean(qs)
 
-    @jax.named_scope("smm.actor")
-    def actor_loss(pp, st, b: Batch, key):
-        mean, log_std = policy.apply(pp, b.s, b.z)
-        a, logp = sample_action(mean, log_std, key)
-        qmin = jnp.min(q_values(st.critic, b.s, b.z, a), axis=0)
-        reg = c.policy_reg * (jnp.mean(mean ** 2) + jnp.mean(log_std ** 2))
-        return jnp.mean(alpha_of(st) * logp - qmin) + reg, logp
-
     @jax.named_scope("smm.sac")
     def update(st: SACState, b: Batch, key):
         kc, ka = jax.random.split(key)
         # Both gradients from the same parameters (as rlkit's SAC, the released code's base).
-        (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.critic, st, b, kc)
-        (lp, logp), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
+        (lp, (logp, q_pi)), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
+        logp, q_pi = jax.lax.stop_gradient((logp, q_pi))
+        (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.critic, st, b, kc, logp, q_pi)
         gq, gp = networks.after_all((gq, gp))   # no parameter copied before its in-place step
         with jax.named_scope("smm.adam"):
             upd, c_opt_state = critic_opt.update(gq, st.critic_opt, st.critic)

@@ -3,8 +3,9 @@
 One *step* acts in all ``num_envs`` envs at once, stores the transitions, counts the new states in
 the visitation histogram and then does ``updates_per_env_step * num_envs`` gradient updates, each: sample a batch
 -> VAE step (if q is the VAE) -> pseudo-reward (with d before its step) -> d step -> SAC step. An
-*epoch* is a ``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. The first
-``learning_starts`` env steps act uniformly at random, and updates start once that many (and at
+*epoch* is a ``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. During the first
+``learning_starts`` env steps the untrained policy acts (``train.warmup_actions = "uniform"``:
+uniform random actions) and nothing is learned; updates start once that many (and at
 least one batch) are stored; this warm-up is part of the first epoch(s), so one scan body (and one
 compilation of the env step) serves the whole run.
 
@@ -81,7 +82,7 @@ def grid_of(cfg: config_lib.Config, env) -> histogram.Grid:
 
 
 def warmup_steps(cfg: config_lib.Config) -> int:
-    """Env steps of random actions before the first update (learning_starts, at least one batch)."""
+    """Env steps of warm-up before the first update (learning_starts, at least one batch)."""
     n = cfg.train.num_envs
     return n * math.ceil(max(cfg.train.learning_starts, cfg.train.batch_size) / n)
 

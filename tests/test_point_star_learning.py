@@ -36,8 +36,8 @@ def test_point_star_smm_mixture_spreads_its_visits_more_evenly_than_sac(point_st
         p = c / c.sum(-1, keepdims=True)
         h[method] = -np.sum(np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0), -1)
     print(f"visit entropy (nats) per seed: SMM K=4 {np.round(h['smm'], 3)}, SAC {np.round(h['sac'], 3)}")
-    # measured (keys from key 0, 2 CPU cores, conftest's XLA flags): SMM 3.48 / 3.27 / 3.85, SAC
-    # 3.17 / 3.16 / 2.60
+    # measured (keys from key 0, 2 CPU cores, conftest's XLA flags): SMM 3.47 / 3.79 / 3.81, SAC
+    # 3.25 / 2.84 / 2.68
     assert h["smm"].mean() > h["sac"].mean() + 0.25
 
 
@@ -75,5 +75,5 @@ def test_adaptation_reaches_a_goal_smm_covered_and_posterior_concentrates(point_
     first, hits = jax.jit(jax.vmap(lambda k: ft(ts, logits, k)[1:]))(jax.random.split(jax.random.key(2), 8))
     first = np.asarray(first)
     print(f"adapting to goal {goal}: first success in episodes {first.tolist()} (of {episodes})")
-    assert first.max() <= 3                                  # measured: 1 or 2 for every key
+    assert first.max() <= 3                                  # measured: 1 for every key
     assert np.all(np.asarray(hits["goal_hits"])[..., goal].sum(-1) > 0)

@@ -95,8 +95,8 @@ def child_sac_mode(epochs: int):
     from benchmarks.vs_brax_sac import build_env, run_smm
     a = argparse.Namespace(num_envs=16, batch_size=128, hidden=256, updates_per_step=1, steps_per_epoch=8192,
                            epochs=epochs, learning_starts=1024)
-    _, adapted, _ = build_env("point_star")
-    return run_smm(adapted, "sac", 1, a)["env_steps_per_s"]
+    env, extra, _ = build_env("point_star")
+    return run_smm(env, "sac", 1, a, extra)["env_steps_per_s"]
 
 
 def in_child(what: str, env: dict, *args) -> dict:

@@ -14,7 +14,7 @@ make_train + jit(init) + jit(epoch).lower().compile(), i.e. everything before it
 
 Envs: ``point_star`` (this repo) and brax's ``ant`` (backend mjx) as neutral ground. brax's ant is
 built with exclude_current_positions_from_observation=False (obs[0:2] = torso xy, 29 dims) for both
-trainers, so the SMM histogram can bin xy; smm-jax sees it through ``BraxAntAdapter`` below.
+trainers, so the SMM histogram can bin xy; smm-jax takes the stock env, the bins from its config.
 
 ``--rounds R`` repeats the three runs R times, every other round in reverse order, and reports the
 median of the rounds' ratios (each against its own round's brax run): this VM drifts by ~10% over
@@ -37,7 +37,6 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from brax import envs as brax_envs  # noqa: E402
-from brax.envs.base import Wrapper  # noqa: E402
 
 import envs  # noqa: E402
 from benchmarks.common import record  # noqa: E402
@@ -53,31 +52,18 @@ if not hasattr(jax, "device_put_replicated"):
     jax.device_put_replicated = _device_put_replicated   # benchmark-only shim, never in the package
 
 
-class BraxAntAdapter(Wrapper):
-    """brax's ant with the attributes smm-jax's trainer expects (benchmark only, not the package)."""
-
-    def __init__(self, env, episode_length: int = 1000, extent: float = 50.0):
-        super().__init__(env)
-        self.num_goals = 0
-        self.default_episode_length = episode_length
-        self.density_axes = (0, 1)                       # torso x, y (positions kept in obs)
-        self.density_bounds = ((-extent, extent), (-extent, extent))
-
-    def reset(self, rng):
-        s = self.env.reset(rng)
-        return s.replace(metrics=dict(s.metrics, goal=jnp.full((), -1.0)))
-
-    def step(self, state, action):
-        s = self.env.step(state, action)
-        return s.replace(metrics=dict(s.metrics, goal=jnp.full((), -1.0)))
+# brax's ant declares none of what smm-jax's trainer reads beyond brax's Env, so the config gives
+# it (smm_jax/env_spec.py): the episode length, and q / d on the torso xy within +-50 m.
+BRAX_ANT = {"env.episode_length": 1000, "density.axes": (0, 1), "density.bounds": ((-50.0, 50.0), (-50.0, 50.0))}
 
 
 def build_env(name: str):
+    """(env, config overrides smm-jax needs for it, episode length)."""
     if name == "ant":
         raw = brax_envs.get_environment("ant", backend="mjx", exclude_current_positions_from_observation=False)
-        return raw, BraxAntAdapter(raw), 1000
+        return raw, BRAX_ANT, 1000
     env = envs.make(name)
-    return env, env, env.default_episode_length
+    return env, {}, env.default_episode_length
 
 
 def run_brax(env, episode_length, a):
@@ -112,7 +98,7 @@ def run_brax(env, episode_length, a):
             "first_report_s": stamps[0][0] - t0, "eval_s": eval_s, "total_s": total}
 
 
-def smm_config(method: str, k: int, a):
+def smm_config(method: str, k: int, a, extra=None):
     """smm-jax's side of the comparison (also ab_variants'): point_star's config for ``method`` with K
     skills, histogram q, a.hidden x a.hidden nets (d too), a.num_envs, a.batch_size,
     a.updates_per_step, a.learning_starts, and a.epochs + 1 epochs of a.steps_per_epoch; SAC as
@@ -126,12 +112,12 @@ def smm_config(method: str, k: int, a):
         "train.batch_size": a.batch_size, "sac.hidden": (a.hidden, a.hidden),
         "smm.disc_hidden": (a.hidden, a.hidden), "train.steps_per_epoch": a.steps_per_epoch,
         "train.learning_starts": a.learning_starts,
-        "train.total_env_steps": (a.epochs + 1) * a.steps_per_epoch})
+        "train.total_env_steps": (a.epochs + 1) * a.steps_per_epoch, **(extra or {})})
 
 
-def run_smm(env, method, k, a):
+def run_smm(env, method, k, a, extra=None):
     t0 = time.perf_counter()
-    train = make_train(smm_config(method, k, a), env)
+    train = make_train(smm_config(method, k, a, extra), env)
     t_make = time.perf_counter()
     ts = jax.block_until_ready(jax.jit(train.init)(jax.random.key(0)))
     t_init = time.perf_counter()
@@ -166,12 +152,12 @@ def main(argv=None):
                    help="repeat the runs, every other round in reverse order; each round's ratios use that "
                         "round's brax run (the VM drifts over minutes), and the median ratio is reported")
     a = p.parse_args(argv)
-    raw, adapted, ep_len = build_env(a.env)
+    raw, extra, ep_len = build_env(a.env)
     res = {"env": a.env, "num_envs": a.num_envs, "batch_size": a.batch_size, "hidden": [a.hidden, a.hidden],
            "updates_per_vector_step": a.updates_per_step, "steps_per_epoch": a.steps_per_epoch,
            "timed_epochs": a.epochs, "rounds": a.rounds}
-    runs = {"brax_sac": lambda: run_brax(raw, ep_len, a), "smm_jax_sac": lambda: run_smm(adapted, "sac", 1, a),
-            "smm_jax_smm_k4": lambda: run_smm(adapted, "smm", 4, a)}
+    runs = {"brax_sac": lambda: run_brax(raw, ep_len, a), "smm_jax_sac": lambda: run_smm(raw, "sac", 1, a, extra),
+            "smm_jax_smm_k4": lambda: run_smm(raw, "smm", 4, a, extra)}
     unknown = [x for x in a.only if x not in runs]
     if unknown:
         raise SystemExit(f"--only: unknown {unknown[0]!r} (allowed: {', '.join(runs)})")

@@ -224,9 +224,11 @@ class Runner:
         return host
 
     def visits(self, ts):
-        """(S, K, *grid.shape) visit counts of ``ts``."""
+        """(S, K, *grid.shape) visit counts of ``ts``; None when the run has no grid."""
         import numpy as np  # noqa: PLC0415
 
+        if ts.visits is None:
+            return None
         counts = np.asarray(ts.visits.counts)
         if self.n == 1:
             counts = counts[None]
@@ -235,7 +237,7 @@ class Runner:
 
 def _default_out(cfg) -> Path:
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Path("runs") / f"{cfg.env.name}-{cfg.method}-{stamp}"
+    return Path("runs") / f"{cfg.env.name.replace(':', '-')}-{cfg.method}-{stamp}"
 
 
 class _GracefulStop:
@@ -443,13 +445,16 @@ def _now() -> str:
 
 
 def make_plots(run, cfg, env, grid, visits, seeds, fmt: str = "png") -> list[Path]:
-    """heatmap.<fmt> (per-skill visits, maze drawn when the env has one) and curves.<fmt>."""
+    """heatmap.<fmt> (per-skill visits, maze drawn when the env has one; none without a density
+    grid) and curves.<fmt>."""
     from smm_jax.runs import plots, read_metrics  # noqa: PLC0415
 
+    curves = plots.plot_curves([(run.path.name, read_metrics(run.metrics_file))], run.path / f"curves.{fmt}")
+    if grid is None:
+        return [Path(curves)]
     star = getattr(env, "star", None)
     title = f"{cfg.env.name} / {cfg.method}: visits per skill (log 1+count)"
     heat = plots.plot_heatmaps(visits, grid, run.path / f"heatmap.{fmt}", star=star, title=title, seeds=seeds)
-    curves = plots.plot_curves([(run.path.name, read_metrics(run.metrics_file))], run.path / f"curves.{fmt}")
     return [Path(heat), Path(curves)]
 
 
@@ -459,14 +464,15 @@ def make_plots(run, cfg, env, grid, visits, seeds, fmt: str = "png") -> list[Pat
 def _open_run(path):
     from smm_jax.config import from_dict  # noqa: PLC0415
     from smm_jax.runs import RunDir  # noqa: PLC0415
-    from smm_jax.train import grid_of, make_env  # noqa: PLC0415
+    from smm_jax.env_spec import spec_of  # noqa: PLC0415
+    from smm_jax.train import make_env  # noqa: PLC0415
 
     run = RunDir.open(path, flag="run directory")
     info = run.run_info()
     cfg = from_dict(run.config_dict())
     with contextlib.redirect_stdout(io.StringIO()):
         env = make_env(cfg)
-    return run, info, cfg, env, grid_of(cfg, env)
+    return run, info, cfg, env, spec_of(cfg, env).grid
 
 
 def _restore_raw(run, say):
@@ -522,15 +528,16 @@ def cmd_eval(args) -> int:
     mean = {}
     for g in groups:
         rows = [per_seed[s][g] for s in seeds]
-        mean[g] = {"coverage": np.mean([r["coverage"] for r in rows], axis=0).tolist() if env.num_goals else [],
+        mean[g] = {"coverage": np.mean([r["coverage"] for r in rows], axis=0).tolist() if ev.num_goals else [],
                    "goals_reached": float(np.mean([r["goals_reached"] for r in rows])),
                    "entropy": float(np.mean([r["entropy"] for r in rows])),
                    "episode_return": float(np.mean([r["episode_return"] for r in rows]))}
-    max_entropy = float(np.log(grid.num_bins))
+    max_entropy = float(np.log(grid.num_bins)) if grid is not None else float("nan")
+    grid_info = None if grid is None else {"axes": list(grid.axes), "low": list(grid.low),
+                                           "bin_width": grid.bin_width, "shape": list(grid.shape)}
     result = {"checkpoint": path.name, "epoch": int(np.max(np.asarray(raw["epoch"]))), "episodes": args.episodes,
-              "seed": args.seed, "grid": {"axes": list(grid.axes), "low": list(grid.low), "bin_width": grid.bin_width,
-                                          "shape": list(grid.shape)},
-              "max_entropy": max_entropy, "num_goals": int(env.num_goals), "mean": mean,
+              "seed": args.seed, "grid": grid_info,
+              "max_entropy": max_entropy, "num_goals": ev.num_goals, "mean": mean,
               "seeds": {str(s): v for s, v in per_seed.items()}}
     atomic_write_json(run.path / "eval.json", result)
     print(_eval_table(cfg, result, seeds))
@@ -580,6 +587,9 @@ def cmd_plot(args) -> int:
         except Exception as e:  # noqa: BLE001
             say(f"{run}: no heatmap ({e})")
             continue
+        if grid is None:
+            say(f"{run}: no heatmap (no density bounds, so no visit counts)")
+            continue
         counts = np.asarray(raw["visits"]["counts"])
         if len(seeds) == 1:
             counts = counts[None]
@@ -603,9 +613,12 @@ def cmd_envs(args) -> int:
     import envs  # noqa: PLC0415
 
     if not args.render:
-        for name in envs.names():
-            opts = envs.options(name)
-            notes = getattr(envs.env_class(name), "OPTION_NOTES", {})
+        for name in envs.names() + [None] + envs.brax_names():
+            if name is None:
+                print("\nbrax's envs, as brax:NAME. They declare no density axes or bounds: SMM's histogram q "
+                      "needs --set 'density.axes=[...]' --set 'density.bounds=[[lo,hi],...]'")
+                continue
+            opts, notes = envs.options(name), envs.option_notes(name)
             print(name)
             for k, v in opts.items():
                 print(f"    {k} = {v!r}" + (f"    # {notes[k]}" if k in notes else ""))

@@ -80,7 +80,8 @@ class SMMConfig:
 @struct.dataclass
 class DensityConfig:
     kind: str = static("histogram")                  # histogram | vae
-    axes: tuple | None = static(None)                # observation axes q(s|z) sees; None: env's
+    axes: tuple | None = static(None)                # observation axes q(s|z) sees; None: env's, else all
+    bounds: tuple | None = static(None)              # ([lo, hi], ...) one per axis; None: env's
     bin_width: float = static(1.0)                   # histogram bins (also the visitation grid); released 1.0
     count_floor: float = 1.0                         # unseen bins count as this many visits
     vae_hidden: int = static(150)
@@ -226,7 +227,7 @@ def _coerce(key: str, value, current):
             value = [value]
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{key} must be a list; got {value!r}")
-        return tuple(value)
+        return tuple(tuple(v) if isinstance(v, (list, tuple)) else v for v in value)   # hashable: static
     if isinstance(current, str) and not isinstance(value, str):
         raise ConfigError(f"{key} must be a string; got {value!r}")
     return value
@@ -325,6 +326,14 @@ def validate(cfg: Config) -> Config:
     need(d.reward_state in REWARD_STATES, "smm.reward_state", "one of " + ", ".join(REWARD_STATES))
     need(cfg.bonus.kind in BONUSES, "bonus.kind", "one of " + ", ".join(BONUSES))
     need(q.bin_width > 0, "density.bin_width", f"> 0 (got {q.bin_width})")
+    if q.axes is not None:
+        need(len(q.axes) >= 1 and all(isinstance(a, int) and not isinstance(a, bool) and a >= 0 for a in q.axes),
+             "density.axes", f"a list of observation indices >= 0 (got {list(q.axes)})")
+    if q.bounds is not None:
+        need(all(isinstance(b, tuple) and len(b) == 2 and all(isinstance(x, (int, float)) for x in b) and b[0] < b[1]
+                 for b in q.bounds), "density.bounds", f"a list of [lo, hi] pairs with lo < hi (got {list(q.bounds)})")
+        need(q.axes is None or len(q.axes) == len(q.bounds), "density.bounds",
+             f"one [lo, hi] per axis of density.axes={list(q.axes or ())} (got {len(q.bounds)})")
     need(d.history_size >= 0, "smm.history_size", f"an integer >= 0 (got {d.history_size})")
     need(d.history_every_epochs >= 1, "smm.history_every_epochs", "an integer >= 1")
     need(0.0 <= d.history_prob <= 1.0, "smm.history_prob", "in [0, 1]")

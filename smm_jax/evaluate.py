@@ -8,13 +8,14 @@ Groups of episodes (``groups(K)``): ``skill_<k>`` (the current policy with z = k
 (the current policy, z ~ p(z) per episode) and ``historical`` (a policy snapshot drawn uniformly
 from the filled history slots, z ~ p(z); the current policy when there is no history), which is
 the mixture fictitious play averages (paper, App. A). For each group:
-  * ``visits``: counts of the visited states s_1..s_T on the density grid, shape ``grid.shape``;
+  * ``visits``: counts of the visited states s_1..s_T on the density grid, shape ``grid.shape``
+    (empty, and ``entropy`` NaN, when the run has no grid: ``smm_jax.env_spec``);
   * ``coverage``: (num_goals,) fraction of the group's episodes that enter goal region i (for the
     star mazes, the goal at the end of hall i);
   * ``entropy``: entropy (nats) of the visited-state histogram on the grid (the "state entropy of
     visited xy" for the star mazes, whose grid is xy);
   * ``episode_return``: mean env return of an episode;
-  * ``xy``: (episodes, T, 2) the first two grid axes of each step, for drawing trajectories;
+  * ``xy``: (episodes, T, 2) the first two density axes of each step, for drawing trajectories;
   * star mazes also: ``hall_visits`` (fraction of visits in the centre and in each hall),
     ``tv_to_target`` and ``kl_to_target`` (total variation and KL(visits || p*) on the grid).
 """
@@ -24,8 +25,8 @@ import jax
 import jax.numpy as jnp
 
 from smm_jax.density import histogram
+from smm_jax.env_spec import spec_of
 from smm_jax.sac import make_sac
-from smm_jax.train import grid_of
 
 
 def groups(num_skills: int) -> list[str]:
@@ -89,7 +90,8 @@ def make_rollout(cfg, env, horizon: int | None = None):
     that terminates, as ant_star does) and 0 after it, where the scan keeps stepping; the goal is
     then -1 and the reward 0, so the steps after a termination count nowhere."""
     K = cfg.smm.num_skills
-    T = env.default_episode_length if horizon is None else horizon
+    spec = spec_of(cfg, env)
+    T = spec.episode_length if horizon is None else horizon
     sac = make_sac(cfg.sac, env.observation_size, env.action_size, K)
 
     def one_episode(params, z, key):
@@ -101,7 +103,8 @@ def make_rollout(cfg, env, horizon: int | None = None):
             state, alive = carry
             a, _ = sac.act(params, state.obs, z1, k)
             state = env.step(state, a)
-            goal = jnp.where(alive, state.metrics["goal"].astype(jnp.int32), -1)
+            goal = state.metrics["goal"].astype(jnp.int32) if spec.num_goals > 0 else jnp.full((), -1)
+            goal = jnp.where(alive, goal, -1)
             out = (state.obs, goal, jnp.where(alive, state.reward, 0.0), alive.astype(jnp.float32))
             return (state, alive & (state.done == 0)), out
 
@@ -119,11 +122,11 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
     """``evaluate(policy, history, history_count, key) -> {group: stats}`` for one seed (see the
     module docstring); ``history`` may be None (no snapshots)."""
     K, H, E = cfg.smm.num_skills, cfg.smm.history_size, episodes
-    grid = grid_of(cfg, env)
-    num_goals = int(env.num_goals)
+    spec = spec_of(cfg, env)
+    grid, num_goals = spec.grid, spec.num_goals
     rollout = make_rollout(cfg, env, horizon)
     names = groups(K)
-    p_star = target_distribution(cfg, env, grid)
+    p_star = None if grid is None else target_distribution(cfg, env, grid)
 
     def evaluate(policy, history, history_count, key):
         k_mix, k_hist_z, k_slot, k_roll = jax.random.split(key, 4)
@@ -142,14 +145,15 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
         obs, goal, reward, alive = rollout(params, actor, z, k_roll)   # (G*E, T, ...)
         G = K + 2
         obs, goal, reward, alive = (x.reshape((G, E) + x.shape[1:]) for x in (obs, goal, reward, alive))
-        idx = histogram.bin_index(grid, obs)                            # (G, E, T)
-        counts = jax.vmap(lambda i, w: jnp.zeros(grid.num_bins).at[i.ravel()].add(w.ravel()))(idx, alive)
+        if grid is not None:
+            idx = histogram.bin_index(grid, obs)                        # (G, E, T)
+            counts = jax.vmap(lambda i, w: jnp.zeros(grid.num_bins).at[i.ravel()].add(w.ravel()))(idx, alive)
         if num_goals > 0:
             entered = jnp.any(goal[..., None] == jnp.arange(num_goals), axis=2)   # (G, E, goals)
             coverage = jnp.mean(entered.astype(jnp.float32), axis=1)
         else:
             coverage = jnp.zeros((G, 0))
-        xy_axes = jnp.asarray(grid.axes[:2])
+        xy_axes = jnp.asarray(spec.axes[:2])
         out = {}
         for g, name in enumerate(names):
             extra = {}
@@ -157,10 +161,10 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
                 extra["tv_to_target"], extra["kl_to_target"] = distances_to_target(counts[g], p_star)
                 extra["hall_visits"] = hall_fractions(counts[g], env, grid)
             out[name] = {**extra,
-                "visits": counts[g].reshape(grid.shape),
+                "visits": jnp.zeros(0) if grid is None else counts[g].reshape(grid.shape),
                 "coverage": coverage[g],
                 "goals_reached": jnp.sum(coverage[g] > 0),
-                "entropy": entropy(counts[g]),
+                "entropy": jnp.full((), jnp.nan) if grid is None else entropy(counts[g]),
                 "episode_return": jnp.mean(jnp.sum(reward[g], axis=-1)),
                 "xy": jnp.where(alive[g][..., None] > 0, obs[g][..., xy_axes], jnp.nan),
             }

@@ -35,6 +35,7 @@ from jax.flatten_util import ravel_pytree
 from smm_jax import config as config_lib
 from smm_jax import networks, replay
 from smm_jax.density import histogram, vae
+from smm_jax.env_spec import spec_of
 from smm_jax.icm import make_icm
 from smm_jax.networks import MLP
 from smm_jax.rewards import count_bonus, pseudocount_bonus, smm_reward
@@ -68,17 +69,6 @@ def make_env(cfg: config_lib.Config):
     import envs  # noqa: PLC0415
 
     return envs.make(cfg.env.name, **cfg.env.kwargs())
-
-
-def grid_of(cfg: config_lib.Config, env) -> histogram.Grid:
-    """The visitation / histogram grid: cfg.density.axes (default env.density_axes) at bin_width."""
-    env_axes = tuple(env.density_axes)
-    axes = env_axes if cfg.density.axes is None else tuple(cfg.density.axes)
-    if not set(axes) <= set(env_axes):
-        raise config_lib.ConfigError(
-            f"density.axes must be a subset of {cfg.env.name}'s bounded axes {list(env_axes)}; got {list(axes)}")
-    bounds = [env.density_bounds[env_axes.index(a)] for a in axes]
-    return histogram.make_grid(axes, bounds, cfg.density.bin_width)
 
 
 def warmup_steps(cfg: config_lib.Config) -> int:
@@ -153,19 +143,19 @@ def make_train(cfg: config_lib.Config, env=None):
     H = c.history_size
     steps_per_epoch = t.steps_per_epoch // N
     capacity = min(t.buffer_capacity, t.total_env_steps)
-    obs_size, act_size, num_goals = env.observation_size, env.action_size, env.num_goals
-    grid = grid_of(cfg, env)
-    disc_axes = jnp.asarray(grid.axes if c.disc_axes is None else tuple(c.disc_axes))
+    spec = spec_of(cfg, env)
+    obs_size, act_size, num_goals, grid = env.observation_size, env.action_size, spec.num_goals, spec.grid
+    disc_axes = jnp.asarray(spec.axes if c.disc_axes is None else tuple(c.disc_axes))
     log_pz = -jnp.log(float(K))
 
-    wrapped = EpisodeWrapper(env, env.default_episode_length, 1)
+    wrapped = EpisodeWrapper(env, spec.episode_length, 1)
     v_reset, v_step = jax.vmap(wrapped.reset), jax.vmap(wrapped.step)
     sac = make_sac(cfg.sac, obs_size, act_size, K)
     disc_net = MLP(tuple(c.disc_hidden), K)
     disc_opt = optax.adam(c.disc_learning_rate)
     q = cfg.density
     if q.kind == "vae":
-        vae_init, vae_update, vae_log_prob = vae.make(grid, K, q.vae_hidden, q.vae_code, q.vae_beta,
+        vae_init, vae_update, vae_log_prob = vae.make(spec.axes, grid, K, q.vae_hidden, q.vae_code, q.vae_beta,
                                                       q.vae_learning_rate)
     bc = cfg.bonus
     if bc.kind == "icm":
@@ -222,17 +212,19 @@ def make_train(cfg: config_lib.Config, env=None):
         transition = {"s": ts.env_state.obs, "z": ts.z, "a": a, "r_env": r_env, "s2": s2,
                       "done": done * (1.0 - trunc) if t.bootstrap_time_limit else done, "truncation": trunc}
         buffer = replay.add(ts.buffer, transition)
-        visits = histogram.observe(ts.visits, s2, ts.z)
+        visits = None if grid is None else histogram.observe(ts.visits, s2, ts.z)
         ep_return = ts.ep_return + r_env
-        goal = nstate.metrics["goal"].astype(jnp.int32)
         done_b = done > 0
         env_metrics = {
             "return_sum": jnp.sum(jnp.where(done_b, ep_return, 0.0)),
             "episodes": jnp.sum(done),
             "obs_sum": jnp.sum(s2, axis=0),
-            "goal_hits": jnp.sum(jax.nn.one_hot(goal, num_goals), axis=0),
+            "goal_hits": jnp.zeros(0),
             "r_env": jnp.mean(r_env),
         }
+        if num_goals > 0:
+            goal = nstate.metrics["goal"].astype(jnp.int32)
+            env_metrics["goal_hits"] = jnp.sum(jax.nn.one_hot(goal, num_goals), axis=0)
         # Auto-reset (as brax's AutoResetWrapper, but the true s' was stored above).
         reset = nstate.replace(
             pipeline_state=jax.tree.map(lambda x, y: where_done(done_b, x, y),
@@ -266,8 +258,10 @@ def make_train(cfg: config_lib.Config, env=None):
             vae_state, vm = vae_update(ts.vae, s_scored, b["z"], k_vae)
             m.update(vm)
             log_q = vae_log_prob(vae_state, s_scored, b["z"])
-        else:
+        elif grid is not None:
             log_q = histogram.log_prob(ts.visits, s_scored, b["z"], q.count_floor)
+        else:   # no grid: the reward does not read q (env_spec.needs_grid)
+            log_q = jnp.zeros((B,))
         icm_state = ts.icm
         if bc.kind == "count":
             bonus = count_bonus(histogram.marginal_count(ts.visits, b["s2"]))
@@ -369,7 +363,7 @@ def make_train(cfg: config_lib.Config, env=None):
             actor=jnp.full((N,), H, jnp.int32), ep_return=jnp.zeros(N), sac=sac_state, disc=disc,
             disc_opt=disc_state, vae=vae_init(k_vae) if q.kind == "vae" else None,
             icm=icm.init(k_icm) if bc.kind == "icm" else None, z_logits=jnp.zeros(K),
-            visits=histogram.init(K, grid), buffer=replay.init(example, capacity), history=history,
+            visits=None if grid is None else histogram.init(K, grid), buffer=replay.init(example, capacity), history=history,
             history_count=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32),
             epoch=jnp.zeros((), jnp.int32), rng=k_rest)
         return tied_state(ts, key, cfg)
@@ -407,7 +401,8 @@ def make_train(cfg: config_lib.Config, env=None):
         ts = init(key)
         return jax.lax.scan(lambda s, _: epoch(s), ts, None, length=n_epochs)
 
-    train.init, train.epoch, train.num_epochs, train.env, train.grid = init, epoch, n_epochs, env, grid
+    train.init, train.epoch, train.num_epochs, train.env, train.spec = init, epoch, n_epochs, env, spec
+    train.grid = grid
     return train
 
 

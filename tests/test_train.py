@@ -118,6 +118,10 @@ def test_vmap_epoch_keeps_the_learning_cond(tiny, tiny_runs):
 
 
 def test_vmap_over_seeds_equals_each_seed_alone(tiny_runs):
+    """vmap computes each seed's run, up to floating-point rounding: batched matmuls round otherwise,
+    so this holds only to a tolerance, and only while few updates have passed. RL amplifies the
+    rounding (on point_star's defaults a vmapped seed's trajectories differ from the same seed alone
+    after one learning epoch: README). This tiny config is short enough to stay within 2e-4."""
     alone, together = tiny_runs
     for i, m in enumerate(alone):
         _close(m, jax.tree.map(lambda x: x[i], together), rtol=2e-4, atol=2e-5)
@@ -151,6 +155,7 @@ def test_vmapped_init_is_batched_from_the_start_but_its_counters():
 
 
 def test_same_seed_is_bitwise_deterministic(tiny, tiny_runs):
+    """The same seed, run alone twice on a CPU, gives bitwise the same metrics."""
     _, train = tiny
     again = jax.jit(train)(jax.random.split(jax.random.key(0), 2)[0])[1]
     for k, v in tiny_runs[0][0].items():

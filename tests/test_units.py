@@ -134,11 +134,11 @@ def test_stack_rejects_static_fields():
 def test_target_distribution_and_distances_on_the_star_grid():
     import envs
     from smm_jax.evaluate import distances_to_target, hall_fractions, target_distribution
-    from smm_jax.train import grid_of
+    from smm_jax.env_spec import spec_of
 
     cfg = override(default_config("point_star"), {"density.bin_width": 0.25})   # halls cut finely
     env = envs.make("point_star")
-    grid = grid_of(cfg, env)
+    grid = spec_of(cfg, env).grid
     p = np.asarray(target_distribution(cfg, env, grid))
     assert p.sum() == pytest.approx(1.0, rel=1e-5)
     # a goal's states are exp(reward_scale * 1/3) times likelier than other free states; walls get 0

@@ -2,7 +2,8 @@
 
 Encoder and decoder have one hidden layer (150), the code has 128 dims, the KL weight beta is 0.5
 and Adam's step 1e-2. log q(s|z) is approximated by minus the reconstruction error of the mean
-code, as the released code does. States are scaled to [-1, 1] by the grid bounds first.
+code, as the released code does. States are scaled to [-1, 1] by the grid's extent first, when the
+run has a grid (density bounds); without one they go in as they are.
 """
 from __future__ import annotations
 
@@ -46,20 +47,22 @@ class VAEState:
     opt: optax.OptState
 
 
-def _scale(grid: Grid, s):
-    x = s[..., jnp.asarray(grid.axes)]
+def _scale(axes, grid: Grid | None, s):
+    x = s[..., jnp.asarray(axes)]
+    if grid is None:
+        return x
     lo = jnp.asarray(grid.low)
     span = jnp.asarray(grid.shape) * grid.bin_width
     return 2.0 * (x - lo) / span - 1.0
 
 
-def make(grid: Grid, num_skills: int, hidden: int, code: int, beta, learning_rate):
-    """Returns (init, update, log_prob) for a VAE over the grid's axes."""
-    net = VAE(hidden, code, len(grid.axes))
+def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta, learning_rate):
+    """Returns (init, update, log_prob) for a VAE over observation ``axes`` (scaled by ``grid``)."""
+    net = VAE(hidden, code, len(axes))
     opt = optax.adam(learning_rate)
 
     def init(key) -> VAEState:
-        x = jnp.zeros((1, len(grid.axes)))
+        x = jnp.zeros((1, len(axes)))
         z = jnp.zeros((1, num_skills))
         params = net.init(key, x, z, key)
         return VAEState(params, opt.init(params))
@@ -71,13 +74,13 @@ def make(grid: Grid, num_skills: int, hidden: int, code: int, beta, learning_rat
         return jnp.mean(mse + beta * kl), jnp.mean(mse)
 
     def update(st: VAEState, s, z, key):
-        x, z1 = _scale(grid, s), jax.nn.one_hot(z, num_skills)
+        x, z1 = _scale(axes, grid, s), jax.nn.one_hot(z, num_skills)
         (l, mse), g = jax.value_and_grad(loss, has_aux=True)(st.params, x, z1, key)
         upd, o = opt.update(networks.after_all(g), st.opt, st.params)
         return VAEState(optax.apply_updates(st.params, upd), o), {"vae_loss": l, "vae_mse": mse}
 
     def log_prob(st: VAEState, s, z):
-        x, z1 = _scale(grid, s), jax.nn.one_hot(z, num_skills)
+        x, z1 = _scale(axes, grid, s), jax.nn.one_hot(z, num_skills)
         mu, _ = net.apply(st.params, x, z1, method=VAE.encode)
         recon = net.apply(st.params, mu, z1, method=VAE.decode)
         return -jnp.sum((recon - x) ** 2, -1)

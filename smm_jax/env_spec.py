@@ -1,0 +1,78 @@
+"""What the trainer needs from an env beyond brax's ``Env``: taken from the env where it declares
+it, else from the config, and checked before anything compiles.
+
+* episode length: ``env.default_episode_length``, else the config's ``env.episode_length``;
+* goals: ``env.num_goals`` (absent: 0, and no ``goal_hits``); an env with goals reports the goal
+  region it is in as ``state.metrics["goal"]`` (-1 in none);
+* density axes (what q(s|z) and d(z|s) look at): ``density.axes``, else ``env.density_axes``, else
+  every observation axis;
+* density bounds: ``density.bounds``, else the env's for those axes (``env.density_bounds``, one
+  (lo, hi) per ``env.density_axes``). With ``density.bin_width`` they make the grid of the histogram
+  q(s|z) and of the visit counts behind the heatmaps. Without bounds there is no grid: the histogram
+  density and the count bonuses need one, and its absence is an error naming the keys to set; the
+  VAE density and SAC run without one (no visit counts, no heatmap).
+
+Every env of ``envs`` declares all of them; a stock brax env declares none.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+
+from smm_jax import config as config_lib
+from smm_jax.density import histogram
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvSpec:
+    episode_length: int
+    num_goals: int
+    axes: tuple                      # observation axes of q(s|z) and (by default) d(z|s)
+    grid: histogram.Grid | None      # None: no bounds, and nothing in the run needs them
+
+
+def _label(env) -> str:
+    return type(getattr(env, "unwrapped", env)).__name__
+
+
+def needs_grid(cfg: config_lib.Config) -> bool:
+    """Whether the run's reward reads the histogram: q is the histogram and its coefficient may be
+    nonzero (a swept, traced coefficient counts as nonzero), or a count bonus is on."""
+    q, bc, c_state = cfg.density, cfg.bonus, cfg.smm.state_entropy_coeff
+    uses_q = not (config_lib._concrete(c_state) and not isinstance(c_state, jax.Array) and c_state == 0.0)
+    return (q.kind == "histogram" and uses_q) or bc.kind == "count" or (bc.kind == "pseudocount"
+                                                                         and q.kind == "histogram")
+
+
+def spec_of(cfg: config_lib.Config, env) -> EnvSpec:
+    """The env's :class:`EnvSpec` under ``cfg``; a ConfigError names the keys to set if one is missing."""
+    need = config_lib.ConfigError
+    name = _label(env)
+    length = getattr(env, "default_episode_length", None) or cfg.env.kwargs().get("episode_length")
+    if length is None:
+        raise need(f"{name} declares no episode length (brax envs have none of their own); set "
+                   "env.episode_length, e.g. --set env.episode_length=1000")
+    obs_size = int(env.observation_size)
+    env_axes = tuple(getattr(env, "density_axes", ()) or ())
+    axes = tuple(cfg.density.axes or env_axes or range(obs_size))
+    if max(axes) >= obs_size:
+        raise need(f"density.axes must be indices < {name}'s observation size {obs_size}; got {list(axes)}")
+    if cfg.smm.disc_axes is not None and max(cfg.smm.disc_axes, default=0) >= obs_size:
+        raise need(f"smm.disc_axes must be indices < {name}'s observation size {obs_size}; "
+                   f"got {list(cfg.smm.disc_axes)}")
+    if cfg.density.bounds is not None:
+        bounds = cfg.density.bounds
+        if len(bounds) != len(axes):
+            raise need(f"density.bounds must give one [lo, hi] per density axis {list(axes)}; got {len(bounds)}")
+    elif set(axes) <= set(env_axes):
+        bounds = [env.density_bounds[env_axes.index(a)] for a in axes]
+    else:
+        bounds = None
+    grid = None if bounds is None else histogram.make_grid(axes, bounds, cfg.density.bin_width)
+    if grid is None and needs_grid(cfg):
+        what = "bonus.kind=" + cfg.bonus.kind if cfg.bonus.kind in ("count", "pseudocount") else "density.kind=histogram"
+        raise need(f"{what} needs density.bounds: {name} declares no bounds for density axes {list(axes)}; set "
+                   "density.axes (observation indices) and density.bounds (one [lo, hi] per axis), e.g. "
+                   "--set 'density.axes=[0]' --set 'density.bounds=[[-1,1]]'")
+    return EnvSpec(int(length), int(getattr(env, "num_goals", 0)), axes, grid)

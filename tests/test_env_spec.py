@@ -1,0 +1,105 @@
+"""smm_jax.env_spec and brax's envs in the trainer: what an env that knows nothing of smm-jax
+needs from the config, the one-line errors when it is missing, and SAC / SMM trained on a stock
+brax env from the API and from the CLI."""
+import json
+
+import jax
+import numpy as np
+import pytest
+from brax import envs as brax_envs
+
+import envs
+from smm_jax import default_config, make_train, override
+from smm_jax.cli import main
+from smm_jax.config import ConfigError
+from smm_jax.env_spec import spec_of
+
+SMALL = {"train.total_env_steps": 512, "train.steps_per_epoch": 256, "train.num_envs": 4,
+         "train.learning_starts": 128, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
+         "sac.hidden": (32, 32), "smm.disc_hidden": (32, 32)}
+HIST = {"smm.num_skills": 2, "density.axes": (0,), "density.bounds": ((-1.0, 1.0),), "density.bin_width": 0.25}
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return brax_envs.get_environment("inverted_pendulum", backend="mjx")
+
+
+def test_brax_registry_names_options_and_near_misses():
+    assert "brax:inverted_pendulum" in envs.brax_names() and "brax:point_star" not in envs.brax_names()
+    opts = envs.options("brax:ant")
+    assert opts["backend"] == "mjx" and opts["episode_length"] == 1000 and "ctrl_cost_weight" in opts
+    env = envs.make("brax:inverted_pendulum", episode_length=50)
+    assert env.default_episode_length == 50 and env.observation_size == 4
+    with pytest.raises(envs.EnvError, match="did you mean 'brax:inverted_pendulum'"):
+        envs.env_class("inverted_pendulum")
+    with pytest.raises(envs.EnvError, match="unknown option 'episode_lenght'.*did you mean 'episode_length'"):
+        envs.make("brax:inverted_pendulum", episode_lenght=5)
+    cfg = default_config("brax:hopper", method="sac")
+    assert override(cfg, {"env.terminate_when_unhealthy": False}).env.kwargs() == {"terminate_when_unhealthy": False}
+
+
+def test_our_envs_declare_everything_and_stock_brax_envs_take_it_from_the_config(pendulum):
+    spec = spec_of(default_config("point_star"), envs.make("point_star"))
+    assert (spec.episode_length, spec.num_goals, spec.axes) == (100, 3, (0, 1)) and spec.grid is not None
+    sac = override(default_config("point_star", method="sac"), {"env.episode_length": 200})
+    spec = spec_of(sac, pendulum)
+    assert (spec.episode_length, spec.num_goals, spec.axes, spec.grid) == (200, 0, (0, 1, 2, 3), None)
+    spec = spec_of(override(sac, HIST), pendulum)
+    assert spec.axes == (0,) and spec.grid.shape == (8,)
+    vae = override(sac, {"smm.num_skills": 2, "method": "smm", "density.kind": "vae"})
+    assert spec_of(vae, pendulum).grid is None   # the VAE needs no bounds
+
+
+@pytest.mark.parametrize("updates, expect", [
+    ({}, "declares no episode length.*set env.episode_length"),
+    ({"env.episode_length": 100}, "density.kind=histogram needs density.bounds.*set density.axes"),
+    ({"env.episode_length": 100, "density.axes": (7,)}, "density.axes must be indices < InvertedPendulum's "
+                                                        "observation size 4"),
+    ({"env.episode_length": 100, "density.axes": (0, 1), "density.bounds": ((-1, 1),)}, "density.bounds must"),
+    ({"env.episode_length": 100, "bonus.kind": "count", "density.kind": "vae"}, "bonus.kind=count needs density.bounds"),
+])
+def test_a_missing_value_is_one_line_before_anything_compiles(pendulum, updates, expect):
+    cfg = override(default_config("point_star"), {**SMALL, "smm.num_skills": 2}, validate_now=False)
+    with pytest.raises(ConfigError, match=expect) as e:
+        make_train(override(cfg, updates, validate_now=False), pendulum)
+    assert "\n" not in str(e.value)
+
+
+def test_bounds_are_checked_as_config():
+    with pytest.raises(ConfigError, match=r"density.bounds must be a list of \[lo, hi\] pairs with lo < hi"):
+        override(default_config("point_star"), {"density.bounds": [[1, -1], [0, 1]]})
+    with pytest.raises(ConfigError, match="one \\[lo, hi\\] per axis of density.axes"):
+        override(default_config("point_star"), {"density.axes": [0, 1], "density.bounds": [[0, 1]]})
+
+
+def test_sac_and_smm_train_on_a_stock_brax_env(pendulum):
+    base = override(default_config("point_star", method="sac"), {**SMALL, "env.episode_length": 100})
+    for cfg in (base, override(base, {"method": "smm", **HIST, "smm.state_entropy_coeff": 1.0,
+                                      "smm.latent_conditional_entropy_coeff": 1.0, "smm.latent_entropy_coeff": 1.0})):
+        ts, m = jax.jit(make_train(cfg, pendulum))(jax.random.key(0))
+        assert m["updates"].tolist() == [32, 64] and m["goal_hits"].shape == (2, 0)
+        for k in ("critic_loss", "actor_loss", "episode_return", "reward", "disc_loss"):
+            assert np.all(np.isfinite(np.asarray(m[k]))), k
+        assert float(m["episodes"].sum()) > 0          # the pendulum falls: episodes end early
+        if cfg.smm.num_skills == 2:
+            assert float(ts.visits.counts.sum()) == 512 and float(m["disc_loss"][-1]) > 0
+            assert float(m["reward_state_entropy"][-1]) > 0      # -log q(s|z) of the histogram
+        else:
+            assert ts.visits is None
+
+
+def test_cli_trains_a_brax_env(tmp_path, capsys):
+    out = tmp_path / "run"
+    sets = [f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}" for k, v in SMALL.items()
+            if k != "train.total_env_steps"]
+    argv = ["train", "--env", "brax:inverted_pendulum", "--set", "density.axes=[0]", "--set", "density.bounds=[[-1,1]]",
+            "--set", "smm.num_skills=2", "--set", "density.bin_width=0.25", "--steps", "512", "--out", str(out)]
+    assert main(argv + sum((["--set", s] for s in sets), [])) == 0
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and all(np.isfinite(r["critic_loss"]) for r in rows)
+    assert (out / "heatmap.png").exists() and json.loads((out / "config.json").read_text())["env.name"] == \
+        "brax:inverted_pendulum"
+    assert main(["train", "--env", "brax:inverted_pendulum", "--set", "smm.num_skills=2", "--steps", "2000",
+                 "--out", str(tmp_path / "bad")]) == 2
+    assert "needs density.bounds" in capsys.readouterr().err

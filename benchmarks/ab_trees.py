@@ -1,7 +1,8 @@
 """Interleaved A/B of whole source trees of smm-jax (two commits, say) on one config: each tree's
 trainer is compiled in a worker process of its own (that tree first on ``sys.path``), then their
 epochs are timed round by round in a shuffled order, so a machine's drift falls on all of them
-alike. The first tree is the base of the ratios. Unlike ``ab_variants`` it needs no benchmark-only
+alike (separate runs one after the other read a shared machine's drift as a difference). The first
+tree is the base of the ratios. A change is A/B'd as the package it lands in, with no benchmark-only
 copy of the old code: export the old commit's ``smm_jax`` and ``envs`` into a folder.
 
     mkdir -p .ab/OLD && git archive OLD smm_jax envs | tar -x -C .ab/OLD && echo OLD > .ab/OLD/COMMIT
@@ -12,7 +13,7 @@ Presets (point_star): ``sac`` and ``smm`` are vs_brax_sac's settings (N=16, batc
 update per vector step; K=1, and K=4 with histogram q and d); ``million`` is million_steps' (K=4,
 N=128, 1 update per env step, 300x300, replay 1M); ``scaling`` is seed_scaling's GPU config (N=16,
 1 update per vector step, 1024 steps per epoch); ``default`` is point_star's own defaults (what
-``smm-jax train`` runs: N=8, 2 updates per vector step). ``--seeds S`` vmaps S seeds (``vmap_epoch``);
+``smm-jax train`` runs: N=8, one update per env step). ``--seeds S`` vmaps S seeds (``vmap_epoch``);
 ``--set key=value ...`` overrides the preset.
 """
 from __future__ import annotations
@@ -27,10 +28,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import record  # noqa: E402
+from benchmarks.common import add_record_option, parse_sets, record  # noqa: E402
 from benchmarks.million_steps import million_sets  # noqa: E402
 from smm_jax import default_config, override  # noqa: E402
-from smm_jax.cli import parse_sets  # noqa: E402
 from smm_jax.train import warmup_steps  # noqa: E402
 
 SMALL = {"density.kind": "histogram", "train.num_envs": 16, "train.updates_per_env_step": 1 / 16,
@@ -99,7 +99,7 @@ def _reply(w, tree) -> dict:
     return json.loads(line)
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trees", nargs="+", required=True, metavar="DIR",
                    help="folders holding smm_jax/ and envs/; the first is the base of the ratios")
@@ -108,6 +108,12 @@ def main(argv=None):
     p.add_argument("--rounds", type=int, default=6, help="timed epochs of each tree")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="config overrides on top of the preset, as smm-jax train --set")
+    add_record_option(p)
+    return p
+
+
+def main(argv=None):
+    p = parser()
     a = p.parse_args(argv)
     trees = [Path(t).resolve() for t in a.trees]
     for t in trees:
@@ -155,7 +161,9 @@ def main(argv=None):
     summary = (f"preset {a.preset} ({method}{overrides}), {a.seeds or 1} seed(s), {a.rounds} interleaved rounds, "
                f"best/median env steps/s per seed (x the first tree): " + ", ".join(parts))
     print(summary)
-    record("ab_trees", res, summary)
+    if not a.no_record:
+        record("ab_trees", res, summary)
+    return res
 
 
 if __name__ == "__main__":

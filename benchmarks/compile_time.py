@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
 
-from benchmarks.common import record  # noqa: E402
+from benchmarks.common import add_record_option, record  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
 
 
@@ -39,7 +39,7 @@ def lower_compile(fn, *args):
     return {"trace_s": tt - t0, "lower_s": t1 - t0, "compile_s": t2 - t1, "total_s": t2 - t0}, compiled
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--envs", nargs="+", default=["point_star", "ant_star"])
     p.add_argument("--epochs", type=int, default=3, help="epochs run to check for retraces")
@@ -48,7 +48,12 @@ def main(argv=None):
     p.add_argument("--whole", action="store_true", help="also compile the whole train(key)")
     p.add_argument("--vmap-seeds", type=int, default=0, metavar="S",
                    help="with --whole: also compile jax.vmap(train) over S keys")
-    a = p.parse_args(argv)
+    add_record_option(p)
+    return p
+
+
+def main(argv=None):
+    a = parser().parse_args(argv)
     res, parts = {}, []
     for name in a.envs:
         cfg = default_config(name, "smm")
@@ -99,7 +104,8 @@ def main(argv=None):
         print(line, flush=True)
         parts.append(line)
     summary = "default SMM K=4 configs: " + "; ".join(parts)
-    record("compile_time", res, summary)
+    if not a.no_record:
+        record("compile_time", res, summary)
     return res
 
 

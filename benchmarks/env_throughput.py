@@ -1,14 +1,13 @@
-"""Env steps/s for point_star and ant_star (and brax's own mjx ant as the reference).
+"""Raw env steps/s: ``jit(scan(vmap(step)))`` of N envs under uniform random actions, no auto-reset,
+no trainer: the ceiling the trainer's own steps/s is read against (``overhead`` measures what the
+trainer costs on top). For point_star, ant_star and brax's own MJX ant (``brax_ant``) as the
+reference; an env name can carry options (``point_star:dynamics=mjx``, ``ant_star:jacobian=sparse``)
+to A/B them side by side in one process. Compile time is reported apart; the timed number is the
+best of --repeats runs.
 
-Random actions, jit(scan(vmap(step))) over --steps steps, compile time reported separately; the
-timed number is the best of --repeats runs after compiling. Writes
-benchmarks/results/env_throughput-<date>.json and appends one line to benchmarks/RESULTS.md
-(through benchmarks/common.py).
-
-    python -m benchmarks.env_throughput --n 1 64 1024            # CPU
-    python -m benchmarks.env_throughput --n 1 64 1024 4096 16384 # GPU
-    python -m benchmarks.env_throughput --envs point_star point_star:jacobian=sparse   # an A/B of options
-    python -m benchmarks.env_throughput --envs point_star point_star:unroll_substeps=True   # substeps unrolled
+    python -m benchmarks.env_throughput --n 1 64 1024                   # CPU
+    python -m benchmarks.env_throughput --n 16 1024 16384 --envs point_star ant_star   # GPU
+    python -m benchmarks.env_throughput --envs point_star point_star:dynamics=mjx   # an A/B of options
 """
 from __future__ import annotations
 
@@ -21,15 +20,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from brax import envs as brax_envs  # noqa: E402
 
-import envs  # noqa: E402
-from benchmarks.common import record, timed, unroll_substeps  # noqa: E402
+import envs  # noqa: E402  (before brax's envs, so mujoco.mjx's warp notice stays quiet)
+from brax import envs as brax_envs  # noqa: E402
+from benchmarks.common import add_record_option, record, timed  # noqa: E402
 
 
 def build(spec):
-    """``NAME`` or ``NAME:key=value,key=value`` (values as Python literals, else strings); the option
-    ``unroll_substeps=True`` is the benchmark's own (``common.unroll_substeps``), not the env's."""
+    """``NAME`` or ``NAME:key=value,key=value`` (the env's options; values as Python literals, else
+    strings); ``brax_ant`` is brax's ``ant`` on the MJX backend."""
     name, _, opts = spec.partition(":")
     if name == "brax_ant":
         return brax_envs.get_environment("ant", backend="mjx")
@@ -40,9 +39,7 @@ def build(spec):
             kw[k] = ast.literal_eval(v)
         except (ValueError, SyntaxError):
             kw[k] = v
-    unroll = kw.pop("unroll_substeps", False)
-    env = envs.make(name, **kw)
-    return unroll_substeps(env) if unroll else env
+    return envs.make(name, **kw)
 
 
 def measure(env, n, steps, repeats):
@@ -62,15 +59,19 @@ def measure(env, n, steps, repeats):
     return {"n": n, "steps": steps, "steps_per_s": n * steps / best, "run_s": best, "compile_s": compile_s}
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, nargs="+", default=[1, 64, 1024], help="numbers of parallel envs")
     p.add_argument("--envs", nargs="+", default=["point_star", "ant_star", "brax_ant"],
-                   help="env names, each optionally with options: point_star:jacobian=sparse")
+                   help="env names, each optionally with options: point_star:dynamics=mjx, ant_star:jacobian=sparse")
     p.add_argument("--steps", type=int, default=100, help="env steps per timed scan")
     p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--no-record", action="store_true", help="do not write JSON / RESULTS.md")
-    a = p.parse_args(argv)
+    add_record_option(p)
+    return p
+
+
+def main(argv=None):
+    a = parser().parse_args(argv)
     results = {}
     for name in a.envs:
         env = build(name)

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from benchmarks.common import record  # noqa: E402
+from benchmarks.common import add_record_option, record  # noqa: E402
 from smm_jax import default_config, make_train, override, vmap_epoch  # noqa: E402
 
 
@@ -74,7 +74,7 @@ def measure_here(train, seeds: int, epochs: int, donate: bool) -> dict:
     return {"peak_device_bytes": peak_bytes(), "peak_rss_bytes": rss_kib * 1024}
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 64])
     p.add_argument("--run", action="store_true", help="also run each config and read its peaks (GPU memory_stats, resident memory)")
@@ -82,7 +82,12 @@ def main(argv=None):
     p.add_argument("--no-donate", action="store_true",
                    help="with --run: also run each config without donating the epoch's input (child: only that)")
     p.add_argument("--measure", nargs=2, metavar=("CONFIG", "SEEDS"), help=argparse.SUPPRESS)
-    a = p.parse_args(argv)
+    add_record_option(p)
+    return p
+
+
+def main(argv=None):
+    a = parser().parse_args(argv)
     base = default_config("point_star", "smm")
     configs = {"default": base,
                "1M_steps": override(base, {"train.total_env_steps": 1_000_000})}
@@ -116,7 +121,9 @@ def main(argv=None):
             print(line, flush=True)
             parts.append(line)
     summary = "point_star SMM K=4: " + "; ".join(parts)
-    record("memory", res, summary)
+    print(summary)
+    if not a.no_record:
+        record("memory", res, summary)
     return res
 
 

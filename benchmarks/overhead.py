@@ -1,16 +1,16 @@
-"""What the trainer costs around the env: the full trainer with updates switched off
-(train.updates_per_env_step=0: policy inference, EpisodeWrapper + auto-reset, replay add, histogram
-count, metrics) vs the raw env (jit(scan(vmap(step))), random actions), at N parallel envs.
-``--updates-per-step U`` keeps U gradient updates per vector step (issue 9's GPU target: at N = 4096
-and a low update ratio, e.g. U = 1, one update per 4096 env steps, the trainer keeps >= 50% of the
-raw env steps/s).
+"""What the trainer costs around the env: env steps/s of the full trainer with its updates switched
+off (``train.updates_per_env_step=0``: policy inference, EpisodeWrapper and auto-reset, replay add,
+histogram count, metrics) against the raw env (``env_throughput``'s ``jit(scan(vmap(step)))``,
+random actions), at N parallel envs, side by side in one process. ``--updates-per-step U`` keeps U
+gradient updates per vector step of all N envs (``train.updates_per_env_step = U / N``), for the GPU
+target of keeping at least half the raw env's steps/s at N = 4096 with one update per vector step.
 
-Both run the same number of vector steps per call; each number is the best of --repeats runs
-after compiling (the trainer's first epoch, which also holds its short random warm-up, is not timed).
+Both run the same number of vector steps per call; each number is the best of --repeats calls
+after compiling (the trainer's first epoch, which holds its random warm-up, is not timed).
 
-    python -m benchmarks.overhead                            # CPU: N = 1, 64, 1024
-    python -m benchmarks.overhead --n 1 64 1024 4096 16384   # GPU
-    python -m benchmarks.overhead --n 4096 --updates-per-step 1   # GPU, the 50% target
+    python -m benchmarks.overhead                                  # CPU: N = 1, 64, 1024
+    python -m benchmarks.overhead --n 1 64 1024 4096 16384         # GPU
+    python -m benchmarks.overhead --n 4096 --updates-per-step 1    # GPU: the 50% target
 """
 from __future__ import annotations
 
@@ -23,14 +23,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
 
-import envs  # noqa: E402
-from benchmarks.common import record  # noqa: E402
-from benchmarks.env_throughput import measure  # noqa: E402
+from benchmarks.common import add_record_option, record  # noqa: E402
+from benchmarks.env_throughput import build, measure  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
 
 
 def trainer_rate(env_name, env, n, steps, repeats, method, updates_per_step=0):
-    cfg = override(default_config(env_name, method), {
+    """The trainer's env steps/s on ``env`` at ``n`` envs, ``steps`` vector steps per epoch and
+    ``updates_per_step`` updates per vector step (0: acting only), best of ``repeats`` epochs."""
+    cfg = override(default_config(env_name.partition(":")[0], method), {
         "train.num_envs": n, "train.updates_per_env_step": updates_per_step / n, "train.steps_per_epoch": n * steps,
         "train.learning_starts": 0, "train.total_env_steps": (repeats + 2) * n * steps})
     train = make_train(cfg, env)
@@ -47,10 +48,11 @@ def trainer_rate(env_name, env, n, steps, repeats, method, updates_per_step=0):
     return {"steps_per_s": n * steps / best, "run_s": best, "compile_s": compile_s}
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, nargs="+", default=[1, 64, 1024], help="numbers of parallel envs")
-    p.add_argument("--envs", nargs="+", default=["point_star"])
+    p.add_argument("--envs", nargs="+", default=["point_star"],
+                   help="env names, with options as env_throughput's (point_star:dynamics=mjx)")
     p.add_argument("--method", default="smm", help="smm (K=4, histogram) or sac")
     p.add_argument("--steps", type=int, default=100, help="vector steps per timed call (at least)")
     p.add_argument("--min-env-steps", type=int, default=8192,
@@ -58,12 +60,18 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--updates-per-step", type=int, default=0, metavar="U",
                    help="gradient updates per vector step of all N envs (default 0: acting only)")
+    add_record_option(p)
+    return p
+
+
+def main(argv=None):
+    p = parser()
     a = p.parse_args(argv)
     if a.updates_per_step < 0:
         p.error(f"--updates-per-step: an integer >= 0 (got {a.updates_per_step})")
     results, parts = {}, []
     for name in a.envs:
-        env = envs.make(name)
+        env = build(name)
         results[name] = []
         for n in a.n:
             steps = max(a.steps, -(-a.min_env_steps // n))
@@ -77,9 +85,11 @@ def main(argv=None):
         parts.append(f"{name} ({a.method}): " + ", ".join(
             f"N={r['n']} raw {r['raw_env']['steps_per_s']:.0f} / trainer {r['trainer']['steps_per_s']:.0f}"
             f" = {r['trainer_vs_raw']:.2f}x" for r in results[name]))
-    summary = f"env steps/s, trainer with updates_per_step={a.updates_per_step} vs raw env: " + "; ".join(parts)
+    summary = (f"env steps/s, trainer with {a.updates_per_step} updates per vector step vs raw env: "
+               + "; ".join(parts))
     print(summary)
-    record("overhead", results, summary)
+    if not a.no_record:
+        record("overhead", results, summary)
     return results
 
 

@@ -1,12 +1,15 @@
-"""Seed scaling: jax.vmap of the full trainer (point_star, SMM K=4, histogram q, discriminator d)
-over S seeds as one program. Reports total env steps/s and gradient updates/s over all seeds, the
-per-seed cost (seconds per seed-epoch) and the speed-up over one seed, measured in one process.
+"""Seed scaling: the full trainer (SMM K=4, histogram q, discriminator d) over S seeds as one
+program (``jax.vmap(train.init)`` and ``vmap_epoch(train.epoch)``, as the CLI's ``--seeds`` runs
+them). Reports total env steps/s and gradient updates/s over all seeds, seconds per seed-epoch, the
+speed-up over the first S, and the time 1M env steps per seed would take at that rate, all in one
+process.
 
-Default config of the env (point_star: 8 envs, 2 updates per vector step, 300x300 nets, batch 128)
-with learning_starts = one batch, so every timed epoch (after the first, compiling one) updates.
+The env's default config (``--set key=value`` overrides it, as ``smm-jax train --set``) with
+learning_starts = one batch, so every timed epoch (after the first, which compiles) updates.
 
-    python -m benchmarks.seed_scaling                   # CPU: S = 1, 4, 8
-    python -m benchmarks.seed_scaling --seeds 1 8 64    # GPU
+    python -m benchmarks.seed_scaling --seeds 1 4 --set train.steps_per_epoch=800    # CPU
+    python -m benchmarks.seed_scaling --seeds 1 64 --set train.num_envs=16 \\
+        train.updates_per_env_step=0.0625 train.steps_per_epoch=1024               # GPU: the 40x target
 """
 from __future__ import annotations
 
@@ -19,26 +22,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
 
-from benchmarks.common import (add_plain_vmap_option, add_variant_options, apply_variants, record,  # noqa: E402
-                               seeds_epoch, variant_tags)
-from smm_jax import default_config, make_train, override  # noqa: E402
-from smm_jax.cli import parse_sets  # noqa: E402
+from benchmarks.common import add_record_option, parse_sets, record  # noqa: E402
+from smm_jax import default_config, make_train, override, vmap_epoch  # noqa: E402
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 4, 8])
     p.add_argument("--env", default="point_star")
     p.add_argument("--repeats", type=int, default=2, help="timed epochs after the compiling one")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, as smm-jax train --set")
-    p.add_argument("--matmul-precision", default=None, choices=["bfloat16", "tensorfloat32", "float32"],
-                   help="jax_default_matmul_precision for the whole run (default: jax's own default)")
-    add_plain_vmap_option(p)
-    add_variant_options(p)
-    a = p.parse_args(argv)
-    variants = apply_variants(a)
-    if a.matmul_precision:
-        jax.config.update("jax_default_matmul_precision", a.matmul_precision)
+    add_record_option(p)
+    return p
+
+
+def main(argv=None):
+    a = parser().parse_args(argv)
     cfg = override(default_config(a.env, "smm"), {"smm.num_skills": 4, "density.kind": "histogram",
                                                   **parse_sets(a.set)})
     cfg = override(cfg, {"train.learning_starts": cfg.train.batch_size,
@@ -47,14 +46,12 @@ def main(argv=None):
     spe = cfg.train.steps_per_epoch
     ups = spe // cfg.train.num_envs * cfg.train.updates_per_vector_step
     res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_vector_step,
-           "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe,
-           "matmul_precision": a.matmul_precision or "default",
-           "vmap": "plain jax.vmap" if a.plain_vmap else "vmap_epoch", **variants, "runs": []}
+           "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe, "runs": []}
     for s in a.seeds:
         keys = jax.random.split(jax.random.key(0), s)
         ts = jax.jit(jax.vmap(train.init))(keys)
         t0 = time.perf_counter()
-        epoch = jax.jit(seeds_epoch(train, a.plain_vmap)).lower(ts).compile()
+        epoch = jax.jit(vmap_epoch(train.epoch)).lower(ts).compile()
         compile_s = time.perf_counter() - t0
         ts, _ = jax.block_until_ready(epoch(ts))
         best = float("inf")
@@ -74,15 +71,13 @@ def main(argv=None):
         del ts, epoch
     base = res["runs"][0]
     summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_vector_step}/step "
-               f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}"
-               + (f" matmuls {a.matmul_precision}" if a.matmul_precision else "")
-               + (" plain jax.vmap" if a.plain_vmap else "")
-               + variant_tags(variants) + ": " + ", ".join(
+               f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}: " + ", ".join(
                    f"S={r['seeds']} {r['env_steps_per_s']:.0f} steps/s ({r['env_steps_per_s'] / base['env_steps_per_s']:.1f}x"
                    f" S={base['seeds']}, {r['seconds_per_seed_epoch'] * 1000:.0f} ms/seed-epoch, 1M steps each in "
                    f"{r['projected_s_for_1M_env_steps_per_seed']:.0f} s)" for r in res["runs"]))
     print(summary)
-    record("seed_scaling", res, summary)
+    if not a.no_record:
+        record("seed_scaling", res, summary)
     return res
 
 

@@ -17,8 +17,8 @@ built with exclude_current_positions_from_observation=False (obs[0:2] = torso xy
 trainers, so the SMM histogram can bin xy; smm-jax takes the stock env, the bins from its config.
 
 ``--rounds R`` repeats the three runs R times, every other round in reverse order, and reports the
-median of the rounds' ratios (each against its own round's brax run): this VM drifts by ~10% over
-minutes, so one round's order shows up in its ratios.
+median of the rounds' ratios (each against its own round's brax run): a shared machine's speed
+drifts over minutes, so one round's order shows up in its ratios.
 
     python -m benchmarks.vs_brax_sac --env point_star
     python -m benchmarks.vs_brax_sac --env point_star --epochs 4 --rounds 3
@@ -36,10 +36,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from brax import envs as brax_envs  # noqa: E402
 
-import envs  # noqa: E402
-from benchmarks.common import record  # noqa: E402
+import envs  # noqa: E402  (before brax's envs, so mujoco.mjx's warp notice stays quiet)
+from brax import envs as brax_envs  # noqa: E402
+from benchmarks.common import add_record_option, record  # noqa: E402
 from smm_jax import default_config, make_train, override  # noqa: E402
 
 
@@ -99,7 +99,7 @@ def run_brax(env, episode_length, a):
 
 
 def smm_config(method: str, k: int, a, extra=None):
-    """smm-jax's side of the comparison (also ab_variants'): point_star's config for ``method`` with K
+    """smm-jax's side of the comparison: point_star's config for ``method`` with K
     skills, histogram q, a.hidden x a.hidden nets (d too), a.num_envs, a.batch_size,
     a.updates_per_step, a.learning_starts, and a.epochs + 1 epochs of a.steps_per_epoch; SAC as
     brax's (twin Q, learned alpha, no policy penalty, random actions while the replay fills,
@@ -137,8 +137,8 @@ def run_smm(env, method, k, a, extra=None):
             "epoch_compile_s": t_compile - t_init, "updates_in_last_epoch": int(m["updates"])}
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="point_star", help="point_star (or another envs name) or ant (brax mjx)")
     p.add_argument("--num-envs", type=int, default=16)
     p.add_argument("--batch-size", type=int, default=128)
@@ -150,8 +150,13 @@ def main(argv=None):
     p.add_argument("--only", nargs="+", default=["brax_sac", "smm_jax_sac", "smm_jax_smm_k4"])
     p.add_argument("--rounds", type=int, default=1,
                    help="repeat the runs, every other round in reverse order; each round's ratios use that "
-                        "round's brax run (the VM drifts over minutes), and the median ratio is reported")
-    a = p.parse_args(argv)
+                        "round's brax run (the machine drifts over minutes), and the median ratio is reported")
+    add_record_option(p)
+    return p
+
+
+def main(argv=None):
+    a = parser().parse_args(argv)
     raw, extra, ep_len = build_env(a.env)
     res = {"env": a.env, "num_envs": a.num_envs, "batch_size": a.batch_size, "hidden": [a.hidden, a.hidden],
            "updates_per_vector_step": a.updates_per_step, "steps_per_epoch": a.steps_per_epoch,
@@ -191,7 +196,8 @@ def main(argv=None):
     summary = (f"{a.env} N={a.num_envs} B={a.batch_size} {a.hidden}x{a.hidden} {a.updates_per_step} upd per "
                f"{a.num_envs} env steps: " + "; ".join(parts))
     print(summary)
-    record(f"vs_brax_sac_{a.env}", res, summary)
+    if not a.no_record:
+        record(f"vs_brax_sac_{a.env}", res, summary)
     return res
 
 

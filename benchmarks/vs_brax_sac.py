@@ -48,10 +48,6 @@ def _device_put_replicated(tree, devices):
     return jax.device_put(jax.tree.map(lambda x: jnp.stack([x] * len(devices)), tree), devices[0])
 
 
-if not hasattr(jax, "device_put_replicated"):
-    jax.device_put_replicated = _device_put_replicated   # benchmark-only shim, never in the package
-
-
 # brax's ant declares none of what smm-jax's trainer reads beyond brax's Env, so the config gives
 # it (smm_jax/env_spec.py): the episode length, and q / d on the torso xy within +-50 m.
 BRAX_ANT = {"env.episode_length": 1000, "density.axes": (0, 1), "density.bounds": ((-50.0, 50.0), (-50.0, 50.0))}
@@ -70,6 +66,8 @@ def run_brax(env, episode_length, a):
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as sac
 
+    if not hasattr(jax, "device_put_replicated"):   # set here, not on import, so importing this changes nothing
+        jax.device_put_replicated = _device_put_replicated   # benchmark-only shim, never in the package
     stamps = []
 
     def progress(step, metrics):

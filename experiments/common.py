@@ -31,7 +31,7 @@ import numpy as np
 
 from smm_jax import config as config_lib
 from smm_jax.cli import UsageError, parse_sets
-from smm_jax.runs.plots import _plt, save_figure
+from smm_jax.runs.plots import pyplot, save_figure
 from smm_jax.train import make_env, make_train
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -342,7 +342,7 @@ class Report:
 # ---- plots ----------------------------------------------------------------------------------------
 
 def figure(ncols: int = 1, width: float = 5.0, height: float = 3.6):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, ncols, figsize=(width * ncols, height), squeeze=False)
     return fig, list(axes[0])
 

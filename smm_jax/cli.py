@@ -641,7 +641,7 @@ def cmd_envs(args) -> int:
     out = Path(args.out or f"{args.render}.png")
     from smm_jax.runs import plots  # noqa: PLC0415
 
-    plt = plots._plt()
+    plt = plots.pyplot()
     fig, ax = plt.subplots(figsize=(5, 5))
     star.draw(ax)
     ax.set_title(f"{args.render}: {star.num_halls} halls, length {star.hall_length:g}")

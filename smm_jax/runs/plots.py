@@ -23,7 +23,8 @@ CURVES = [  # (title, [metric keys], y label)
 ]
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display needed); imported on first use."""
     import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
@@ -46,7 +47,7 @@ def save_figure(fig, path) -> str:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        _plt().close(fig)
+        pyplot().close(fig)
     return str(path)
 
 
@@ -72,7 +73,7 @@ def series(records: list[dict]) -> dict[int, dict[str, np.ndarray]]:
 def plot_curves(runs: list[tuple[str, list[dict]]], path) -> str:
     """Learning curves of one or more runs (``(label, metrics records)``); the line is the mean over
     seeds, the band min..max over seeds."""
-    plt = _plt()
+    plt = pyplot()
     panels = [(t, ks, y) for t, ks, y in CURVES
               if any(k in s for _, recs in runs for s in series(recs).values() for k in ks)]
     cols = 3
@@ -137,7 +138,7 @@ def _draw_grid_image(ax, counts: np.ndarray, grid, star=None, cmap="magma"):
 def plot_heatmaps(visits: np.ndarray, grid, path, star=None, title: str = "", seeds=None) -> str:
     """Per-skill visitation heatmaps: ``visits`` is (S, K, *grid.shape) for S seeds (rows, at most
     4 drawn) and K skills (columns), plus a column for all skills together; log(1 + count) colour."""
-    plt = _plt()
+    plt = pyplot()
     v = np.asarray(visits, np.float64)
     if v.ndim == 1 + len(grid.shape):
         v = v[None]
@@ -170,7 +171,7 @@ def plot_trajectories(trajectories: dict[str, np.ndarray], path, grid=None, star
                       max_episodes: int = 8) -> str:
     """Top-down trajectories, one panel per group: ``{name: xy (episodes, T, 2)}`` (NaN where an
     episode has ended)."""
-    plt = _plt()
+    plt = pyplot()
     names = list(trajectories)
     cols = min(4, len(names))
     rows = -(-len(names) // cols)

@@ -7,7 +7,7 @@ switch, so each hall length runs three programs: K=4 with it, K=4 without it, an
 """
 from __future__ import annotations
 
-from experiments import common
+from experiments import command_line, report
 from experiments.hall_length import SAC, TARGET_GOAL, base_config, time_to_goal_sweep
 
 SCALES = {
@@ -26,12 +26,12 @@ GROUPS = {
 
 
 def main(argv=None):
-    args = common.parse_args("ablation", __doc__, argv, SEEDS)
+    args = command_line.parse_args("ablation", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
-    xs = common.settings(args, scale["lengths"])
-    base = common.with_sets(args, base_config(scale, epochs))
-    rep = common.Report(
+    xs = command_line.settings(args, scale["lengths"])
+    base = command_line.with_sets(args, base_config(scale, epochs))
+    rep = report.Report(
         args, "Fig. 6a: ablation of state entropy and action entropy (point_star, one goal hallway)",
         "SMM relies on both terms: without conditional state entropy, without action entropy, or "
         "without both (\"i.e. SAC\" in the paper) it is slower, and both together are fastest.",

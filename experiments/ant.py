@@ -6,7 +6,7 @@ the paper reports SAC needs ~700 epochs (and fails for longer halls).
 """
 from __future__ import annotations
 
-from experiments import common
+from experiments import command_line, report
 from experiments.hall_length import SAC, time_to_goal_sweep
 from smm_jax import default_config, override
 
@@ -21,23 +21,23 @@ METHODS = {"SAC": SAC, "SMM K=1": {}}
 
 
 def main(argv=None):
-    args = common.parse_args("ant", __doc__, argv, SEEDS)
+    args = command_line.parse_args("ant", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
-    xs = common.settings(args, scale["lengths"])
+    xs = command_line.settings(args, scale["lengths"])
     h = list(scale["hidden"])
     base = override(default_config("ant_star", "smm"), {
         "smm.num_skills": 1, "train.steps_per_epoch": scale["steps_per_epoch"],
         "train.total_env_steps": scale["steps_per_epoch"] * epochs, "train.num_envs": scale["num_envs"],
         "train.updates_per_env_step": scale["updates_per_env_step"], "train.learning_starts": scale["learning_starts"],
         "sac.hidden": h, "smm.disc_hidden": h})
-    base = common.with_sets(args, base)
+    base = command_line.with_sets(args, base)
     groups = {"500-step episodes": ({"env.episode_length": 500}, {f"{k}, T=500": v for k, v in METHODS.items()})}
     if scale["long_horizon"]:
         # the paper's long-horizon check is at hall length 3 only (skipped when --at leaves 3 out)
         groups["750-step episodes"] = ({"env.episode_length": 750, "only": [3.0]},
                                        {f"{k}, T=750": v for k, v in METHODS.items()})
-    rep = common.Report(
+    rep = report.Report(
         args, "Fig. 6b: ant_star, epochs to reach any goal vs hall length",
         "SMM solves 3-D (Ant) navigation much faster than SAC; with 750-step episodes SAC solves hall "
         "length 3 after ~700 epochs but fails for longer halls, while SMM solves all hall lengths with "

@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from envs.fetch_table import TABLE_HALF
-from experiments import common, fetch_goals
+from experiments import command_line, fetch_goals, figures, report, stats
 from smm_jax import override
 from smm_jax.train import make_train
 
@@ -60,13 +60,13 @@ def coverage(block: np.ndarray, goals: np.ndarray) -> dict:
 
 
 def main(argv=None):
-    args = common.parse_args("fetch_coverage", __doc__, argv, SEEDS)
+    args = command_line.parse_args("fetch_coverage", __doc__, argv, SEEDS)
     sc = fetch_goals.SCALES[args.scale]
     epochs = args.epochs or sc["epochs"]
-    base = common.with_sets(args, fetch_goals.base_config(sc, epochs))
-    methods = common.select_groups(args, fetch_goals.methods_of(sc))
+    base = command_line.with_sets(args, fetch_goals.base_config(sc, epochs))
+    methods = command_line.select_groups(args, fetch_goals.methods_of(sc))
     goals = fetch_goals.sample_goals(sc["goals"])
-    rep = common.Report(
+    rep = report.Report(
         args, "Fig. 2c diagnostic: block positions during training on p* (fetch_table)",
         "(Fig. 2c's premise) p*'s goal term is uniform over block positions on the table, so an agent "
         "that matches it moves the block over the table, and fine-tuning can then find goals anywhere; SMM "
@@ -87,7 +87,7 @@ def main(argv=None):
             c = r["cov"]
             rows.append([lab] + [f"{c['moved'][t].mean():.3f}" for t in MOVED]
                         + [f"{c['max'].mean():.2f} (max {c['max'].max():.2f})", f"{c['cells'].mean():.3f}",
-                           common.fmt_ci(*common.bootstrap_ci(c["goals"]), digits=2), args.seeds])
+                           stats.fmt_ci(*stats.bootstrap_ci(c["goals"]), digits=2), args.seeds])
         steps = next(iter(results.values()))["cov"]["steps"]      # written after each method: never empty
         rep.write(header, rows, partial=partial, notes=[
             "columns are means over seeds; the block starts at the table centre",
@@ -110,7 +110,7 @@ def main(argv=None):
 
 
 def plot(results: dict, path) -> None:
-    fig, axes = common.figure(len(results), width=3.4, height=4.0)
+    fig, axes = figures.figure(len(results), width=3.4, height=4.0)
     ext = (-TABLE_HALF[0], TABLE_HALF[0], -TABLE_HALF[1], TABLE_HALF[1])
     bins = (round(2 * TABLE_HALF[0] / 0.01), round(2 * TABLE_HALF[1] / 0.01))
     for ax, (lab, r) in zip(axes, results.items()):
@@ -120,7 +120,7 @@ def plot(results: dict, path) -> None:
         ax.set_title(lab, fontsize=9)
         ax.set_xlabel("block x")
     axes[0].set_ylabel("block y")
-    common.save(fig, path, "block xy during training (log(1 + visits), 1 cm bins, all seeds)")
+    figures.save(fig, path, "block xy during training (log(1 + visits), 1 cm bins, all seeds)")
 
 
 if __name__ == "__main__":

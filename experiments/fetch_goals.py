@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.fetch_table import BLOCK_REST_Z, TABLE_HALF
-from experiments import common
+from experiments import command_line, engine, figures, report, stats
 from smm_jax import adapt, default_config, override
 from smm_jax.train import make_env, make_train
 
@@ -148,7 +148,7 @@ def main(argv=None):
                        help="gradient updates per fine-tuning env step (default %(default)s; 0: no updates, "
                             "the trained policy only acts, so the episodes count goals it visits)")
 
-    args = common.parse_args("fetch_goals", __doc__, argv, SEEDS, extra)
+    args = command_line.parse_args("fetch_goals", __doc__, argv, SEEDS, extra)
     if not args.finetune_reward_scale > 0:
         args.parser.error(f"--finetune-reward-scale must be > 0; got {args.finetune_reward_scale:g}")
     if args.finetune_updates < 0:
@@ -156,13 +156,13 @@ def main(argv=None):
     sc = SCALES[args.scale]
     epochs = args.epochs or sc["epochs"]
     h = list(sc["hidden"])
-    base = common.with_sets(args, base_config(sc, epochs))
-    methods = common.select_groups(args, methods_of(sc))
+    base = command_line.with_sets(args, base_config(sc, epochs))
+    methods = command_line.select_groups(args, methods_of(sc))
     goals = sample_goals(sc["goals"])
     E = sc["episodes"]
     acting = " (the trained policy only acts)" if args.finetune_updates == 0 else ""
     marks = [m for m in MARKS if m <= E] or [E]
-    rep = common.Report(
+    rep = report.Report(
         args, "Fig. 2c: fetch_table, fraction of goals found vs fine-tuning episodes",
         "SMM explores the table and finds most goals quickly; SAC, trained on the same p*, fails to find "
         "over 70% of them within 100 episodes.",
@@ -193,7 +193,7 @@ def main(argv=None):
             plot(results, goals, E, args)
             save_raw(results, args.out / RAW)
 
-    compiled = common.compiled_in_order(
+    compiled = engine.compiled_in_order(
         list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, E, args.seeds,
                                    args.finetune_reward_scale, args.finetune_updates),
         args.compile_workers)
@@ -217,7 +217,7 @@ def table_rows(results: dict, marks) -> list:
     rows = []
     for lab, r in results.items():
         per_seed = [(r["first"] <= m).mean(1) for m in marks]        # (seeds,) fractions
-        cells = [common.fmt_ci(*common.bootstrap_ci(p), digits=2) for p in per_seed]
+        cells = [stats.fmt_ci(*stats.bootstrap_ci(p), digits=2) for p in per_seed]
         rows.append([lab] + cells + [f"{np.mean(r['r_env'][:, -1]):.2f}", r["first"].shape[0]])
     return rows
 
@@ -238,18 +238,18 @@ def load_raw(path) -> dict:
 
 
 def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
-    fig, (ax,) = common.figure()
+    fig, (ax,) = figures.figure()
     x = np.arange(0, episodes + 1)
     for lab, r in results.items():
         frac = (r["first"][..., None] <= x).mean(1)     # (seeds, episodes + 1)
-        common.band(ax, x, frac, lab)
+        figures.band(ax, x, frac, lab)
     ax.set_xlabel("fine-tuning episodes")
     ax.set_ylabel("fraction of goals found")
     ax.set_ylim(0, 1)
     ax.legend(fontsize=8)
-    common.save(fig, args.out / "fetch_goals.png", f"fetch_table goals ({args.scale} scale, {args.seeds} seeds)")
+    figures.save(fig, args.out / "fetch_goals.png", f"fetch_table goals ({args.scale} scale, {args.seeds} seeds)")
 
-    fig, axes = common.figure(ncols=len(results), width=3.2, height=3.6)
+    fig, axes = figures.figure(ncols=len(results), width=3.2, height=3.6)
     for ax, (lab, r) in zip(axes, results.items()):
         ep = np.minimum(r["first"], episodes + 1).mean(0)  # mean over seeds, never = budget + 1
         sc = ax.scatter(goals[:, 0], goals[:, 1], c=ep, cmap="coolwarm", vmin=0, vmax=episodes + 1, s=25)
@@ -261,7 +261,7 @@ def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
         ax.set_xlabel("goal x")
     axes[0].set_ylabel("goal y")
     fig.colorbar(sc, ax=axes[-1], fraction=0.05, pad=0.04, label=f"episodes to find (> {episodes}: never)")
-    common.save(fig, args.out / "fetch_goals_scatter.png")
+    figures.save(fig, args.out / "fetch_goals_scatter.png")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ bonus kind is static).
 """
 from __future__ import annotations
 
-from experiments import common
+from experiments import command_line, engine, figures, report, stats
 from smm_jax import default_config, override
 from smm_jax.config import METHOD_DEFAULTS
 
@@ -42,22 +42,22 @@ def time_to_goal_table(results, xs, xname: str, budget: int):
     summaries; the per-seed column lets tables of separate runs be merged and re-plotted."""
     header = ["method", xname, "reached", "median epochs to goal", "mean epochs to goal [95% CI]",
               "epochs per seed (0: never)"]
-    rows = [[label, f"{x:g}", *common.fmt_censored(by_x[x]), " ".join(map(str, by_x[x]["first"]))]
+    rows = [[label, f"{x:g}", *stats.fmt_censored(by_x[x]), " ".join(map(str, by_x[x]["first"]))]
             for label, by_x in results.items() for x in xs if x in by_x]
     return header, rows
 
 
 def time_to_goal_plot(results, xs, xlabel: str, budget: int, path, title: str):
-    fig, (ax,) = common.figure()
+    fig, (ax,) = figures.figure()
     step = 0.012 * (max(xs) - min(xs) if len(xs) > 1 else 1.0)   # side by side, not on top
     for i, (label, by_x) in enumerate(results.items()):
         x = [v for v in xs if v in by_x]
         shift = (i - (len(results) - 1) / 2) * step
-        common.censored_plot(ax, [v + shift for v in x], [by_x[v] for v in x], label, budget)
+        figures.censored_plot(ax, [v + shift for v in x], [by_x[v] for v in x], label, budget)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("epochs to first reach the goal")
     ax.legend(fontsize=8)
-    common.save(fig, path, title)
+    figures.save(fig, path, title)
 
 
 def time_to_goal_sweep(args, rep, base, xs, epochs: int, groups, plot_title: str, goals=None, notes=()):
@@ -66,7 +66,7 @@ def time_to_goal_sweep(args, rep, base, xs, epochs: int, groups, plot_title: str
 
     def write(results, partial):
         header, rows = time_to_goal_table(results, xs, "hall length", epochs)
-        rep.write(header, rows, notes=[common.budget_note(epochs), *notes], partial=partial)
+        rep.write(header, rows, notes=[stats.budget_note(epochs), *notes], partial=partial)
         if results:
             time_to_goal_plot(results, xs, "hall length", epochs, rep.png, plot_title)
 
@@ -74,20 +74,21 @@ def time_to_goal_sweep(args, rep, base, xs, epochs: int, groups, plot_title: str
         return override(base, {"env.hall_length": float(x), **static})
 
     def summarize(m, cfg):
-        return common.censored_summary(common.epochs_to_goal(m["goal_hits"], goals), epochs)
+        return stats.censored_summary(stats.epochs_to_goal(m["goal_hits"], goals), epochs)
 
-    common.sweep(rep, xs, groups, build, summarize, write, args.seeds, args.compile_workers)
+    engine.sweep(rep, xs, command_line.select_groups(args, groups), build, summarize, write, args.seeds,
+                 args.compile_workers)
     print(rep.md)
     return rep.md
 
 
 def main(argv=None):
-    args = common.parse_args("hall_length", __doc__, argv, SEEDS)
+    args = command_line.parse_args("hall_length", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
-    xs = common.settings(args, scale["lengths"])
-    base = common.with_sets(args, base_config(scale, epochs))
-    rep = common.Report(
+    xs = command_line.settings(args, scale["lengths"])
+    base = command_line.with_sets(args, base_config(scale, epochs))
+    rep = report.Report(
         args, "Fig. 2a: epochs to reach the goal hallway vs hall length (point_star)",
         "only SMM solves the task with long hallways, and mixtures of policies (K=4) solve it faster "
         "than a single policy (5 seeds, 50% CIs in the paper).",

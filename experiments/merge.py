@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments import common
+from experiments import report, stats
 from experiments.hall_length import time_to_goal_plot, time_to_goal_table
+from smm_jax.runs.rundir import atomic_write_text
 
 PER_SEED = "epochs per seed (0: never)"
 RUN_LINES = ("seeds per setting", "env steps", "wall time", "machine", "date", "code", "command")
@@ -79,7 +80,7 @@ def read_table(source) -> dict:
 
 def paired_table(results: dict, xs, xname: str, budget: int, pairs) -> list[str]:
     """Markdown lines: for each (A, B) in ``pairs`` and each setting both ran, A's epochs minus B's
-    over the same seeds (``common.paired_censored``)."""
+    over the same seeds (``stats.paired_censored``)."""
     for a, b in pairs:
         for m in (a, b):
             if m not in results:
@@ -93,13 +94,13 @@ def paired_table(results: dict, xs, xname: str, budget: int, pairs) -> list[str]
                 if results[a][x]["n"] != results[b][x]["n"]:
                     raise MergeError(f"--paired {a!r} {b!r}: at {xname} {x:g} they ran {results[a][x]['n']} "
                                      f"and {results[b][x]['n']} seeds; a paired comparison needs the same seeds")
-                p = common.paired_censored(results[a][x]["first"], results[b][x]["first"], budget)
+                p = stats.paired_censored(results[a][x]["first"], results[b][x]["first"], budget)
                 rows.append([f"{a} − {b}", f"{x:g}", f"{p['mean']:+.1f} [{p['lo']:+.1f}, {p['hi']:+.1f}]",
                              f"{p['sooner']} / {p['later']} / {p['ties']} of {p['n']}"])
     header = ["A − B", xname, "mean epochs A − B [95% CI] (never = budget)", "seeds A sooner / later / tied"]
     return ["Paired over seeds (every method ran the same seed keys; negative: A reached the goal sooner; "
             "settings where neither reached the goal in any seed are left out):",
-            "", common.markdown_table(header, rows), ""]
+            "", report.markdown_table(header, rows), ""]
 
 
 def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command: str | None = None) -> Path:
@@ -122,7 +123,7 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
                 raise MergeError(f"{label!r} at {first['xname']} {x:g} is in both {source[label, x]} "
                                  f"and {t['path']}; drop it from one run before merging")
             source[label, x] = t["path"]
-            results.setdefault(label, {})[x] = common.censored_summary(np.array(per_seed), first["budget"])
+            results.setdefault(label, {})[x] = stats.censored_summary(np.array(per_seed), first["budget"])
     xs = sorted({x for by_x in results.values() for x in by_x})
     header, rows = time_to_goal_table(results, xs, first["xname"], first["budget"])
     seeds = sorted({s["n"] for by_x in results.values() for s in by_x.values()})
@@ -131,7 +132,7 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
              f"recomputed from its seeds' epochs; seeds per cell: {', '.join(map(str, seeds))}.", ""]
     setup = re.sub(r"hall lengths \[[^\]]*\]", f"hall lengths {xs}", first["setup"])
     parts += [f"Paper's claim: {first['claim']}", "", setup, "",
-              common.markdown_table(header, rows), ""]
+              report.markdown_table(header, rows), ""]
     if pairs:
         parts += paired_table(results, xs, first["xname"], first["budget"], pairs)
     parts += [*first["notes"], "- 95% intervals: percentile bootstrap over seeds, 10k resamples"]
@@ -146,7 +147,7 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
         parts += [f"- merged with: `{command}`"]
     parts += [f"- plot: {png.name}", ""]
     out.parent.mkdir(parents=True, exist_ok=True)
-    common._atomic_write(out, "\n".join(parts))
+    atomic_write_text(out, "\n".join(parts))
     time_to_goal_plot(results, xs, first["xname"], first["budget"], png,
                       title or f"{first['title'].split(':')[0]} ({', '.join(map(str, seeds))} seeds, 95% CI)")
     return out

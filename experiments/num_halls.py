@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from experiments import common
+from experiments import command_line, engine, figures, report, stats
 from experiments.hall_length import SAC, base_config
 from smm_jax import override
 
@@ -28,12 +28,12 @@ def groups(ks):
 
 
 def main(argv=None):
-    args = common.parse_args("num_halls", __doc__, argv, SEEDS)
+    args = command_line.parse_args("num_halls", __doc__, argv, SEEDS)
     scale = SCALES[args.scale]
     epochs = args.epochs or scale["epochs"]
-    xs = common.settings(args, scale["halls"])
-    base = common.with_sets(args, base_config(scale, epochs))
-    rep = common.Report(
+    xs = command_line.settings(args, scale["halls"])
+    base = command_line.with_sets(args, base_config(scale, epochs))
+    rep = report.Report(
         args, "Fig. 2b: fraction of hallway goals visited during training vs number of halls (point_star)",
         "SAC rarely visits more than 20% of the goals, SMM consistently about 60%, and mixtures of "
         "policies visit more goals (5 seeds, 50% CIs in the paper).",
@@ -45,13 +45,13 @@ def main(argv=None):
     hdr = ["method", "halls", "fraction of goals visited [95% CI]", "goals visited per seed"]
 
     def write(results, partial):
-        rows = [[label, x, common.fmt_ci(*by_x[x]["ci"], digits=2), " ".join(map(str, by_x[x]["n"]))]
+        rows = [[label, x, stats.fmt_ci(*by_x[x]["ci"], digits=2), " ".join(map(str, by_x[x]["n"]))]
                 for label, by_x in results.items() for x in xs if x in by_x]
         rep.write(hdr, rows, notes=["every method gets the same env steps: a mixture of K policies does "
                                     "not get K times more transitions"], partial=partial)
         if not results:
             return
-        fig, (ax,) = common.figure()
+        fig, (ax,) = figures.figure()
         for label, by_x in results.items():
             x = [v for v in xs if v in by_x]
             mean = np.array([by_x[v]["ci"][0] for v in x])
@@ -62,7 +62,7 @@ def main(argv=None):
         ax.set_ylabel("fraction of goals visited")
         ax.set_ylim(-0.05, 1.05)
         ax.legend(fontsize=8)
-        common.save(fig, rep.png, f"point_star, p* on every goal ({args.scale} scale, {args.seeds} seeds, 95% CI)")
+        figures.save(fig, rep.png, f"point_star, p* on every goal ({args.scale} scale, {args.seeds} seeds, 95% CI)")
 
     def build(x, static):
         return override(base, {"env.num_halls": int(x), "env.goal_probs": [1.0 / x] * x,
@@ -70,9 +70,10 @@ def main(argv=None):
 
     def summarize(m, cfg):
         visited = (m["goal_hits"].sum(1) > 0)               # (seeds, goals)
-        return {"ci": common.bootstrap_ci(visited.mean(-1)), "n": visited.sum(-1).tolist()}
+        return {"ci": stats.bootstrap_ci(visited.mean(-1)), "n": visited.sum(-1).tolist()}
 
-    common.sweep(rep, xs, groups(scale["ks"]), build, summarize, write, args.seeds, args.compile_workers)
+    engine.sweep(rep, xs, command_line.select_groups(args, groups(scale["ks"])), build, summarize, write,
+                 args.seeds, args.compile_workers)
     print(rep.md)
     return rep.md
 

@@ -3,7 +3,9 @@ setting, run details) and a non-empty PNG, written to a temporary folder.
 
 The five scripts run as ``python -m experiments.NAME --scale smoke --out DIR ...`` subprocesses, two
 at a time (their time is mostly single-threaded XLA compilation, ~20-40 s per program; the runs
-themselves take seconds). To keep the suite short, the point_star scripts run 4 epochs and a subset
+themselves take seconds), and ``experiments.merge`` joins their tables; the command line and the
+statistics have their own tests in test_experiments_command_line.py and test_experiments_stats.py.
+To keep the suite short, the point_star scripts run 4 epochs and a subset
 of their groups, six programs in all: hall_length {SAC, SMM K=1} and ICM (the count and pseudocount
 presets train in test_baselines.py; ICM is the one with its own nets), ablation without its "K=4,
 action entropy" group (a mixture with action entropy trains in num_halls), num_halls at K=2 only
@@ -81,55 +83,6 @@ def test_smoke_run_writes_a_table_and_a_plot(smoke_runs, name):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_at_picks_settings_in_the_scales_type_and_rejects_fractions_of_halls(tmp_path, capsys):
-    from experiments import common
-
-    def args(*argv):
-        return common.parse_args("num_halls", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 20})
-
-    assert common.settings(args(), (3, 5, 8)) == (3, 5, 8)
-    picked = common.settings(args("--at", "8", "4"), (3, 5, 8))
-    assert picked == (8, 4) and all(type(x) is int for x in picked)
-    assert common.settings(args("--at", "12.5"), (5.0, 10.0)) == (12.5,)
-    with pytest.raises(SystemExit):
-        common.settings(args("--at", "3.5"), (3, 5, 8))
-    assert "--at: num_halls's settings are ints like [3, 5, 8] (got [3.5])" in capsys.readouterr().err
-
-
-def test_groups_picks_groups_in_the_scripts_order_and_names_the_allowed_ones(tmp_path, capsys):
-    from experiments import common
-    from experiments.hall_length import GROUPS
-
-    def args(*argv):
-        return common.parse_args("hall_length", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 5})
-
-    assert list(common.select_groups(args(), GROUPS)) == list(GROUPS)
-    assert list(common.select_groups(args("--groups", "icm", "count"), GROUPS)) == ["count", "icm"]
-    with pytest.raises(SystemExit):
-        common.select_groups(args("--groups", "K=4", "rnd"), GROUPS)
-    err = capsys.readouterr().err
-    assert "--groups: hall_length has no group 'rnd'" in err and "'K=1', 'K=4', 'count'" in err
-
-
-def test_set_overrides_the_base_config_and_names_a_bad_key(tmp_path, capsys):
-    from experiments import common
-    from smm_jax import default_config
-
-    def args(*argv):
-        return common.parse_args("ablation", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 5})
-
-    cfg = default_config("point_star", "smm")
-    assert common.with_sets(args(), cfg) == cfg
-    got = common.with_sets(args("--set", "sac.init_alpha=0.1", "--set", "env.hall_length=7"), cfg)
-    assert got.sac.init_alpha == 0.1 and dict(got.env.options)["hall_length"] == 7.0
-    with pytest.raises(SystemExit):
-        common.with_sets(args("--set", "sac.init_alpa=0.1"), cfg)
-    assert "--set: unknown config key 'sac.init_alpa'; did you mean 'sac.init_alpha'?" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        args("--set", "sac.init_alpha")
-    assert "expected key=value" in capsys.readouterr().err
-
-
 def test_merge_recomputes_split_tables_and_refuses_a_cell_in_two_runs(smoke_runs, tmp_path):
     from experiments.merge import MergeError, merge
     out, _ = smoke_runs
@@ -153,14 +106,3 @@ def test_merge_recomputes_split_tables_and_refuses_a_cell_in_two_runs(smoke_runs
         ["| SAC", "| SMM K=1", "| neither"]
     with pytest.raises(MergeError, match="no rows of 'SMM K=9'; its methods are 'SAC'"):
         merge([f"{out / 'hall_length.md'}::SMM K=9"], tmp_path / "bad.md")
-
-
-def test_paired_censored_counts_never_as_the_budget_and_pairs_seed_by_seed():
-    from experiments.common import paired_censored
-    p = paired_censored([3, 0, 5], [4, 2, 0], budget=10)     # differences -1, 10-2, 5-10
-    assert (p["sooner"], p["later"], p["ties"], p["n"]) == (2, 1, 0, 3)
-    assert p["mean"] == pytest.approx((-1 + 8 - 5) / 3)
-    assert p["lo"] <= p["mean"] <= p["hi"]
-    assert paired_censored([0, 0], [0, 0], budget=10)["ties"] == 2
-    with pytest.raises(ValueError, match="same seeds"):
-        paired_censored([1, 2], [1, 2, 3], budget=10)

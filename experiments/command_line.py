@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from smm_jax import config as config_lib
-from smm_jax.cli import UsageError, parse_sets
+from smm_jax.config_file import parse_sets
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SCALES = ("smoke", "paper")
@@ -54,7 +54,7 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
         p.error("--epochs must be >= 1")
     try:
         args.sets = parse_sets(args.set)
-    except UsageError as e:
+    except config_lib.ConfigError as e:
         p.error(str(e))
     if args.out is None:
         args.out = RESULTS if args.scale == "paper" else RESULTS / "smoke"

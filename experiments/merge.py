@@ -2,8 +2,8 @@
 
     python -m experiments.merge --out experiments/results/hall_length.md run1/hall_length.md run2/hall_length.md
 
-A run that the device's 10-minute limit cuts into several calls (``--at`` / ``--groups``) writes one
-table per call; each row keeps its per-seed epochs ("epochs per seed" column), so the merged cells are
+A figure run in parts (``--at`` / ``--groups``, e.g. to fit each part in a time limit) writes one
+table per part; each row keeps its per-seed epochs ("epochs per seed" column), so the merged cells are
 recomputed from the seeds themselves (same bootstrap as a single run), not averaged from summaries.
 The merged file lists every source run's machine, code, command and wall time. A (method, setting)
 cell present in two sources is an error: merging must not silently pick one run over another.

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # All six paper-figure experiments at paper scale on one GPU, started at once under one time limit.
-# Measured on one H100, they do not all finish in ONE 10-minute device call: Fig. 2a alone took two
-# calls (`--at 5 10`, 389 s; `--at 15 20`, 413 s). Cut a figure with --at / --groups and join the
-# tables with `python -m experiments.merge` (Fig. 2a, 6a, 6b); see docs/results.md for the calls used.
+# Some figures take longer than one limit at the paper's budget: cut a figure with --at / --groups
+# and join the tables with `python -m experiments.merge` (Fig. 2a, 6a, 6b); docs/results.md lists
+# the runs behind each figure and their times.
 #
 #   bash experiments/run_all_gpu.sh [OUT_DIR]      (default: $OUT if set, else experiments/results)
 #   NAMES="two_state ant" bash experiments/run_all_gpu.sh    (a subset)
@@ -18,7 +18,7 @@ OUT_DIR="${1:-${OUT:-experiments/results}}"
 LIMIT="${LIMIT:-540}"
 PY="${PYTHON:-python}"
 mkdir -p "$OUT_DIR"
-export XLA_PYTHON_CLIENT_PREALLOCATE=false   # five processes share one GPU's memory
+export XLA_PYTHON_CLIENT_PREALLOCATE=false   # the processes share one GPU's memory
 "$PY" -c 'import jax; print("devices:", jax.devices())'
 read -r -a NAMES <<< "${NAMES:-two_state hall_length num_halls ablation ant fetch_goals}"
 pids=()

@@ -2,11 +2,10 @@
 setting, run details) and a non-empty PNG, written to a temporary folder.
 
 The five scripts run as ``python -m experiments.NAME --scale smoke --out DIR ...`` subprocesses, two
-at a time (their time is mostly single-threaded XLA compilation, ~20-40 s per program; the runs
-themselves take seconds), and ``experiments.merge`` joins their tables. They train, so they are
-``slow`` (``pytest -m slow``); the command line and the statistics have fast tests in
-test_experiments_command_line.py and test_experiments_stats.py. To keep the suite short,
-the point_star scripts run 4 epochs and a subset
+at a time (their time is mostly single-threaded XLA compilation; the runs themselves are short),
+and ``experiments.merge`` joins their tables. They train, so they are ``slow`` (``pytest -m slow``);
+the command line and the statistics have fast tests in test_experiments_command_line.py and
+test_experiments_stats.py. To keep the suite short, the point_star scripts run 4 epochs and a subset
 of their groups, six programs in all: hall_length {SAC, SMM K=1} and ICM (the count and pseudocount
 presets train in test_baselines.py; ICM is the one with its own nets), ablation without its "K=4,
 action entropy" group (a mixture with action entropy trains in num_halls), num_halls at K=2 only

@@ -12,7 +12,9 @@ Contract every env here keeps (the trainer relies on nothing else):
     the goal region the agent is in, -1 if none); star envs add ``x``, ``y`` and ``hall``;
   * attributes ``num_goals`` (int), ``default_episode_length`` (int), ``density_axes`` (indices of the
     observation that q(s|z) and d(z|s) look at) and ``density_bounds`` ((low, high), one pair per axis).
-    An env from elsewhere may leave any of them out (see ``smm_jax.env_spec``).
+    An env from elsewhere may leave any of them out (see ``smm_jax.env_spec``);
+  * optionally a class attribute ``DEFAULTS``: the trainer's config defaults on this env, as dotted
+    keys (``smm_jax.config.default_config`` applies them before the method's).
 This package imports nothing from ``smm_jax``.
 """
 from __future__ import annotations

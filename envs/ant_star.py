@@ -86,6 +86,10 @@ def ant_star_xml(star: Star, jacobian: str = "dense") -> str:
 class AntStar(StarPipelineEnv):
     """Ant in the star maze; see the module docstring."""
 
+    # The trainer's defaults on this env (dotted config keys; smm_jax.config.default_config applies them):
+    # App. D's reward scale for the Ant, 5000-step epochs (10 episodes of 500 steps), 500k env steps.
+    DEFAULTS = {"smm.reward_scale": 25.0, "train.steps_per_epoch": 5000, "train.total_env_steps": 500_000}
+
     def __init__(self, num_halls: int = 3, hall_length: float = 5.0, goal_probs=None,
                  episode_length: int = 500, hall_width: float = 3.0, centre_radius: float = 4.0,
                  goal_radius: float = 1.0, n_frames: int = 5, reset_noise: float = 0.1,

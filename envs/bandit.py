@@ -17,6 +17,10 @@ import envs as _envs
 
 class Bandit(Env):
     num_goals = 0
+    # The trainer's defaults on this env (dotted config keys; smm_jax.config.default_config applies them):
+    # two skills (one per arm), one bin per state, small nets.
+    DEFAULTS = {"smm.num_skills": 2, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
+                "train.total_env_steps": 10_000, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)}
 
     def __init__(self, probs: tuple[float, float] = (0.75, 0.25), episode_length: int = 10):
         probs = tuple(float(p) for p in probs) if isinstance(probs, (tuple, list)) else None

@@ -133,6 +133,12 @@ def fetch_xml(timestep: float, iterations: int, ls_iterations: int, kp: float, k
 class FetchTable(KinematicInit, PipelineEnv):
     """Two-finger gripper, block and table; see the module docstring."""
 
+    # The trainer's defaults on this env (dotted config keys; smm_jax.config.default_config applies them):
+    # App. D.2: VAE density on the block xyz; reward scale 1 (not given in the paper; at 10 the
+    # action penalty -||a||^2 would dominate every other term); 8 envs x 50-step episodes per epoch.
+    DEFAULTS = {"density.kind": "vae", "density.bin_width": 0.05, "smm.reward_scale": 1.0,
+                "train.num_envs": 8, "train.steps_per_epoch": 400, "train.total_env_steps": 100_000}
+
     def __init__(self, task: str = "explore", goal=(0.15, 0.2), goal_eps: float = 0.05,
                  episode_length: int = 50, speed: float = 0.5, block_noise: float = 0.0,
                  gripper_start=(0.0, 0.0, 0.1), n_frames: int = 4, dt: float = 0.04,

@@ -24,6 +24,7 @@ import numpy as np
 from envs.fetch_table import BLOCK_REST_Z, TABLE_HALF
 from experiments import command_line, engine, figures, report, stats
 from smm_jax import adapt, default_config, override
+from smm_jax.methods import SAC_REWARD
 from smm_jax.train import make_env, make_train
 
 SCALES = {
@@ -35,8 +36,7 @@ SCALES = {
               "skills": (4, 8), "episode_length": 50},
 }
 SEEDS = {"smoke": 1, "paper": 5}
-SAC = {"smm.num_skills": 1, "smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
-       "smm.latent_entropy_coeff": 0.0}
+SAC = {"smm.num_skills": 1, **SAC_REWARD}
 MARKS = (10, 50, 100)          # "goals found within N episodes" columns
 GOAL_EPS = 0.05
 MIN_GOAL_DIST = 0.1            # goals at least this far from the block's start (the table centre)

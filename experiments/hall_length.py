@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from experiments import command_line, engine, figures, report, stats
 from smm_jax import default_config, override
-from smm_jax.config import METHOD_DEFAULTS
+from smm_jax.methods import METHOD_DEFAULTS, SAC_REWARD
 
 SCALES = {
     # smoke: 1 length (compiles dominate) and a quarter update per env step, to run in minutes on a CPU
@@ -17,8 +17,7 @@ SCALES = {
     "paper": {"lengths": (5.0, 10.0, 15.0, 20.0), "epochs": 100, "hidden": (300, 300)},
 }
 SEEDS = {"smoke": 2, "paper": 20}
-SAC = {"smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
-       "smm.latent_entropy_coeff": 0.0}
+SAC = SAC_REWARD   # leaves: SAC runs in the K = 1 program beside SMM K=1
 GROUPS = {
     "K=1": ({"smm.num_skills": 1}, {"SAC": SAC, "SMM K=1": {}}),
     "K=4": ({"smm.num_skills": 4}, {"SMM K=4": {}}),

@@ -10,6 +10,7 @@ from __future__ import annotations
 from envs.two_state import state_marginal
 from experiments import command_line, engine, figures, report, stats
 from smm_jax import default_config, override
+from smm_jax.methods import SAC_REWARD
 
 SCALES = {
     "smoke": {"train.total_env_steps": 6000, "train.steps_per_epoch": 400, "train.learning_starts": 400,
@@ -20,8 +21,7 @@ SEEDS = {"smoke": 2, "paper": 20}
 METHODS = {  # label -> leaf overrides on the SMM config (K = 1)
     "SMM (K=1)": {},
     "SMM (K=1), alpha 0.1": {"sac.init_alpha": 0.1},
-    "SAC": {"smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
-            "smm.latent_entropy_coeff": 0.0},
+    "SAC": SAC_REWARD,
 }
 
 

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 
 from smm_jax import config as config_lib
+from smm_jax.methods import SAC_REWARD
 from smm_jax.train import make_train, tied_state
 
 
@@ -30,8 +31,7 @@ def finetune_overrides(cfg: config_lib.Config, episodes: int, num_envs: int, epi
     policies, learning from the first step. The caller adds what makes the env's reward the new
     task (``env.goal_probs`` for the star envs, ``env.task = "goal"`` for fetch_table)."""
     T = episode_length
-    return {"smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
-            "smm.latent_entropy_coeff": 0.0, "bonus.kind": "none", "smm.history_prob": 0.0,
+    return {**SAC_REWARD, "bonus.kind": "none", "smm.history_prob": 0.0,
             "train.num_envs": num_envs, "train.steps_per_epoch": num_envs * T,
             "train.total_env_steps": episodes * num_envs * T,
             "train.learning_starts": 0,          # the trained policy acts from the first step
@@ -55,7 +55,7 @@ def graft(ts, trained, z_logits, key):
     """A fresh trainer state ``ts`` carrying ``trained``'s SAC, discriminator and historical
     policies, with p(z) = softmax(``z_logits``) and the first episodes' skills redrawn from it (the
     fresh state drew them from the uniform p(z))."""
-    ts = ts.replace(sac=trained.sac, disc=trained.disc, disc_opt=trained.disc_opt,
+    ts = ts.replace(sac=trained.sac, d=trained.d,
                     history=trained.history, history_count=trained.history_count,
                     z_logits=jnp.asarray(z_logits, jnp.float32))
     ts = ts.replace(z=jax.random.categorical(jax.random.fold_in(key, 1), ts.z_logits, shape=ts.z.shape))

@@ -17,7 +17,8 @@ import numpy as np
 import yaml
 from flax import struct
 
-METHODS = ("smm", "sac", "count", "pseudocount", "icm")
+from smm_jax.methods import METHOD_DEFAULTS, METHODS
+
 BONUSES = ("none", "count", "pseudocount", "icm")
 DENSITIES = ("histogram", "vae")
 HISTORY_SAMPLING = ("uniform", "exponential", "last")
@@ -133,47 +134,20 @@ class Config:
     train: TrainConfig = TrainConfig()
 
 
-# Per-env defaults: the paper's App. D where it gives them, else the released code's (docs/protocol.md).
-ENV_DEFAULTS: dict[str, dict[str, Any]] = {
-    "point_star": {"smm.reward_scale": 10.0, "train.num_envs": 8, "train.total_env_steps": 20_000},
-    "ant_star": {"smm.reward_scale": 25.0, "train.steps_per_epoch": 5000,
-                 "train.total_env_steps": 500_000},
-    "two_state": {"smm.num_skills": 1, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
-                  "train.total_env_steps": 20_000, "sac.hidden": (64, 64),
-                  "smm.disc_hidden": (64, 64)},
-    # App. D.2: VAE density on the block xyz; reward scale 1 (not given in the paper; at 10 the
-    # action penalty -||a||^2 would dominate every other term); 8 envs x 50-step episodes per epoch.
-    "fetch_table": {"density.kind": "vae", "density.bin_width": 0.05, "smm.reward_scale": 1.0,
-                    "train.num_envs": 8, "train.steps_per_epoch": 400, "train.total_env_steps": 100_000},
-    "bandit": {"smm.num_skills": 2, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
-               "train.total_env_steps": 10_000, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)},
-}
-
-# What each method means on the shared trainer.
-_SAC = {"smm.num_skills": 1, "smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_coeff": 0.0,
-        "smm.latent_entropy_coeff": 0.0}
-METHOD_DEFAULTS: dict[str, dict[str, Any]] = {
-    "smm": {},
-    "sac": _SAC,
-    # the baselines: SAC plus a bonus (the released code used c = 10 for counts)
-    "count": {**_SAC, "bonus.kind": "count", "bonus.coeff": 10.0},
-    "pseudocount": {**_SAC, "bonus.kind": "pseudocount", "bonus.coeff": 10.0, "density.kind": "vae"},
-    "icm": {**_SAC, "bonus.kind": "icm", "bonus.coeff": 1.0},
-}
-
-
 SECTIONS = ("sac", "smm", "density", "bonus", "train")
 
 
 def default_config(env: str = "point_star", method: str = "smm") -> Config:
-    """The default config for ``env`` trained with ``method`` (smm | sac)."""
+    """The default config for ``env`` trained with ``method`` (``smm_jax.methods``): the env's own
+    defaults (its class's ``DEFAULTS``: the paper's App. D where it gives them, else the released
+    code's, docs/protocol.md), then the method's."""
     import envs  # noqa: PLC0415 (kept local: config is imported by envs-free code too)
 
-    envs.env_class(env)  # unknown env -> EnvError listing the known ones
+    cls = envs.env_class(env)  # unknown env -> EnvError listing the known ones
     if method not in METHODS:
         raise ConfigError(_choice("method", method, METHODS))
     cfg = Config(method=method, env=EnvConfig(name=env))
-    cfg = override(cfg, ENV_DEFAULTS.get(env, {}), validate_now=False)
+    cfg = override(cfg, getattr(cls, "DEFAULTS", {}), validate_now=False)
     return override(cfg, METHOD_DEFAULTS[method])
 
 

@@ -71,7 +71,8 @@ def spec_of(cfg: config_lib.Config, env) -> EnvSpec:
         bounds = None
     grid = None if bounds is None else histogram.make_grid(axes, bounds, cfg.density.bin_width)
     if grid is None and needs_grid(cfg):
-        what = "bonus.kind=" + cfg.bonus.kind if cfg.bonus.kind in ("count", "pseudocount") else "density.kind=histogram"
+        bonus = cfg.bonus.kind in ("count", "pseudocount")
+        what = f"bonus.kind={cfg.bonus.kind}" if bonus else "density.kind=histogram"
         raise need(f"{what} needs density.bounds: {name} declares no bounds for density axes {list(axes)}; set "
                    "density.axes (observation indices) and density.bounds (one [lo, hi] per axis), e.g. "
                    "--set 'density.axes=[0]' --set 'density.bounds=[[-1,1]]'")

@@ -4,6 +4,9 @@ mixture, and measure the state marginal they induce. Pure and jit-able; no I/O.
     ev = make_evaluate(cfg, env, episodes=16)
     out = jax.jit(ev)(ts.sac.policy, ts.history, ts.history_count, key)   # one seed's TrainState
 
+``evaluate_seeds`` runs it for every seed of a restored checkpoint and averages over seeds (what
+``smm-jax eval`` writes to eval.json); ``eval_table`` prints that as a table.
+
 Groups of episodes (``groups(K)``): ``skill_<k>`` (the current policy with z = k), ``mixture``
 (the current policy, z ~ p(z) per episode) and ``historical`` (a policy snapshot drawn uniformly
 from the filled history slots, z ~ p(z); the current policy when there is no history), which is
@@ -24,6 +27,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from smm_jax import history as history_lib
 from smm_jax.density import histogram
 from smm_jax.env_spec import spec_of
 from smm_jax.sac import make_sac
@@ -134,11 +138,10 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
             params = jax.tree.map(lambda p: p[None], policy)
             current, hist_actor = 0, jnp.zeros((E,), jnp.int32)
         else:
-            params = jax.tree.map(lambda h, p: jnp.concatenate([h, p[None]]), history, policy)
+            params = history_lib.stacked(history, policy)
             current = H
-            filled = jnp.minimum(history_count, H)
-            slot = jax.random.randint(k_slot, (E,), 0, jnp.maximum(filled, 1))
-            hist_actor = jnp.where(filled > 0, slot, current).astype(jnp.int32)
+            slot = history_lib.draw_slots(k_slot, history_count, H, E, "uniform")
+            hist_actor = jnp.where(history_count > 0, slot, current).astype(jnp.int32)
         z = jnp.concatenate([jnp.repeat(jnp.arange(K), E), jax.random.randint(k_mix, (E,), 0, K),
                              jax.random.randint(k_hist_z, (E,), 0, K)]).astype(jnp.int32)
         actor = jnp.concatenate([jnp.full(((K + 1) * E,), current, jnp.int32), hist_actor])
@@ -172,3 +175,58 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
 
     evaluate.groups, evaluate.grid, evaluate.num_goals = names, grid, num_goals
     return evaluate
+
+
+def evaluate_seeds(cfg, env, raw: dict, seeds: list[int], episodes: int = 16, seed: int = 0):
+    """``make_evaluate`` for every seed of ``raw`` (a restored TrainState as a dict, the seed axis
+    leading when there are several) and the mean over seeds. Returns (result, trajectories): result
+    holds per seed and on average each group's coverage, goals reached, entropy and return (plus
+    the visits per seed), and the grid; trajectories are the first seed's xy per group."""
+    import numpy as np  # noqa: PLC0415
+
+    ev = make_evaluate(cfg, env, episodes=episodes)
+    run = jax.jit(ev)
+    policy, history, count = raw["sac"]["policy"], raw.get("history"), raw["history_count"]
+    key = jax.random.key(seed)
+    per_seed, trajectories = {}, None
+    for i, s in enumerate(seeds):
+        pick = (lambda x: x) if len(seeds) == 1 else (lambda x, i=i: x[i])
+        out = jax.device_get(run(jax.tree.map(pick, policy), None if history is None else jax.tree.map(pick, history),
+                                 pick(np.asarray(count)), jax.random.fold_in(key, i)))
+        per_seed[s] = {g: {"coverage": np.asarray(out[g]["coverage"]).tolist(),
+                           "goals_reached": int(out[g]["goals_reached"]), "entropy": float(out[g]["entropy"]),
+                           "episode_return": float(out[g]["episode_return"]),
+                           "visits": np.asarray(out[g]["visits"]).tolist()} for g in ev.groups}
+        if trajectories is None:
+            trajectories = {g: np.asarray(out[g]["xy"]) for g in ev.groups}
+    mean = {}
+    for g in ev.groups:
+        rows = [per_seed[s][g] for s in seeds]
+        mean[g] = {"coverage": np.mean([r["coverage"] for r in rows], axis=0).tolist() if ev.num_goals else [],
+                   "goals_reached": float(np.mean([r["goals_reached"] for r in rows])),
+                   "entropy": float(np.mean([r["entropy"] for r in rows])),
+                   "episode_return": float(np.mean([r["episode_return"] for r in rows]))}
+    grid = ev.grid
+    result = {"epoch": int(np.max(np.asarray(raw["epoch"]))), "episodes": episodes, "seed": seed,
+              "grid": None if grid is None else {"axes": list(grid.axes), "low": list(grid.low),
+                                                 "bin_width": grid.bin_width, "shape": list(grid.shape)},
+              "max_entropy": float(np.log(grid.num_bins)) if grid is not None else float("nan"),
+              "num_goals": ev.num_goals, "mean": mean, "seeds": {str(s): v for s, v in per_seed.items()}}
+    return result, trajectories
+
+
+def eval_table(title: str, result: dict) -> str:
+    """``evaluate_seeds``' means as a text table, one row per group."""
+    goals = result["num_goals"]
+    head = f"{'group':<12} {'return':>8} {'entropy':>8} {'goals':>6}"
+    if goals:
+        head += "  coverage per goal (" + " ".join(f"g{i}" for i in range(goals)) + ")"
+    where = f", checkpoint {result['checkpoint']}" if "checkpoint" in result else ""
+    lines = [f"{title}{where}, {result['episodes']} episodes per group, mean over {len(result['seeds'])} seed(s); "
+             f"entropy in nats (max {result['max_entropy']:.2f})", head]
+    for g, r in result["mean"].items():
+        line = f"{g:<12} {r['episode_return']:>8.3f} {r['entropy']:>8.3f} {r['goals_reached']:>6.2f}"
+        if goals:
+            line += "  " + " ".join(f"{c:.2f}" for c in r["coverage"])
+        lines.append(line)
+    return "\n".join(lines)

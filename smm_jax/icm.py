@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from smm_jax import networks
+from smm_jax import optim
 from smm_jax.networks import MLP
 
 
@@ -69,9 +69,7 @@ def make_icm(obs_size: int, action_size: int, hidden, embed: int, learning_rate,
         return (1.0 - forward_weight) * inverse + forward_weight * forward, (forward, inverse)
 
     def update(st: ICMState, s, a, s2):
-        (l, (fwd, inv)), g = jax.value_and_grad(loss, has_aux=True)(st.params, s, a, s2)
-        upd, o = opt.update(networks.after_all(g), st.opt, st.params)
-        return ICMState(optax.apply_updates(st.params, upd), o), {"icm_loss": l, "icm_forward_loss": fwd,
-                                                                   "icm_inverse_loss": inv}
+        params, o, l, (fwd, inv) = optim.step(loss, opt, st.params, st.opt, s, a, s2)
+        return ICMState(params, o), {"icm_loss": l, "icm_forward_loss": fwd, "icm_inverse_loss": inv}
 
     return ICM(init, bonus, update)

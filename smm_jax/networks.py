@@ -56,15 +56,3 @@ def sample_action(mean, log_std, key):
     logp = jnp.sum(-0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * jnp.log(2 * jnp.pi), -1)
     logp -= jnp.sum(2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u)), -1)
     return jnp.tanh(u), logp
-
-
-def after_all(grads):
-    """``grads`` as they are, but each leaf made to depend on all of them (plus 0 x a scalar that
-    reads every leaf). An optimizer step overwrites a parameter in place once its gradient is
-    ready, and XLA orders that write after the parameter's *other* reads (the weights of a layer
-    read again to backpropagate into the layer below; Q read by the actor's loss, the policy by
-    the critic's target) only where a data path says so; where none does, it copies the
-    parameter first, every update. Through this join every write follows every read. (A
-    non-finite gradient anywhere makes all of them NaN: the run stops as diverged either way.)"""
-    s = 0.0 * sum(x.reshape(-1)[0] for x in jax.tree.leaves(grads))
-    return jax.tree.map(lambda x: x + s, grads)

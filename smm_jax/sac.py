@@ -29,14 +29,14 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from smm_jax import networks
+from smm_jax import optim
 from smm_jax.networks import MLP, Policy, QEnsemble, sample_action
 
 
 @struct.dataclass
 class SACState:
     policy: Any
-    critic: Any          # twin_q: the two Q heads; v1: {"q": the Q head, "v": V}
+    critic: Any          # twin_q: the two Q heads; v1: {"Q": the Q head, "V": V}
     critic_target: Any   # twin_q: the target Q heads; v1: the target V
     log_alpha: jax.Array
     policy_opt: Any
@@ -55,38 +55,38 @@ class Batch(NamedTuple):
 
 class SAC(NamedTuple):
     policy: Policy
-    q_heads: QEnsemble
+    critic_heads: QEnsemble
     init: Any
     update: Any
     act: Any
-    q_values: Any       # q_values(critic, s, z, a) -> (heads, batch) Q estimates
+    critic_values: Any  # critic_values(critic, s, z, a) -> (heads, batch) Q(s, z, a) estimates
 
 
 def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
     """``c`` is a SACConfig; returns the networks and the pure init / update / act functions."""
     v1 = c.variant == "v1"
     policy = Policy(tuple(c.hidden), action_size)
-    q = QEnsemble(tuple(c.hidden), 1 if v1 else 2)
-    v = MLP(tuple(c.hidden), 1)
+    Q = QEnsemble(tuple(c.hidden), 1 if v1 else 2)   # Q and V: the critic (q is the density q(s|z))
+    V = MLP(tuple(c.hidden), 1)
     policy_opt = optax.adam(c.learning_rate)
     critic_opt = optax.adam(c.learning_rate)   # Adam is elementwise: one optimizer over Q and V is two
     alpha_opt = optax.adam(c.alpha_learning_rate)
     target_entropy = -float(action_size) if c.target_entropy is None else float(c.target_entropy)
 
     def v_of(vp, s, z):
-        return v.apply(vp, jnp.concatenate([s, z], -1))[..., 0]
+        return V.apply(vp, jnp.concatenate([s, z], -1))[..., 0]
 
-    def q_values(critic, s, z, a):
-        return q.apply(critic["q"] if v1 else critic, s, z, a)
+    def critic_values(critic, s, z, a):
+        return Q.apply(critic["Q"] if v1 else critic, s, z, a)
 
     def init(key) -> SACState:
         k1, k2, k3 = jax.random.split(key, 3)
         s, z, a = jnp.zeros((1, obs_size)), jnp.zeros((1, num_skills)), jnp.zeros((1, action_size))
         pp = policy.init(k1, s, z)
-        qp = q.init(k2, s, z, a)
+        qp = Q.init(k2, s, z, a)
         if v1:
-            vp = v.init(k3, jnp.concatenate([s, z], -1))
-            critic, target = {"q": qp, "v": vp}, vp
+            vp = V.init(k3, jnp.concatenate([s, z], -1))
+            critic, target = {"Q": qp, "V": vp}, vp
         else:
             critic, target = qp, qp
         log_alpha = jnp.log(jnp.asarray(c.init_alpha, jnp.float32))
@@ -107,7 +107,7 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         entropy and, in v1, V's target."""
         mean, log_std = policy.apply(pp, b.s, b.z)
         a, logp = sample_action(mean, log_std, key)
-        qmin = jnp.min(q_values(st.critic, b.s, b.z, a), axis=0)
+        qmin = jnp.min(critic_values(st.critic, b.s, b.z, a), axis=0)
         reg = c.policy_reg * (jnp.mean(mean ** 2) + jnp.mean(log_std ** 2))
         return jnp.mean(alpha_of(st) * logp - qmin) + reg, (logp, qmin)
 
@@ -116,14 +116,14 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         if v1:   # Q to r + gamma V_target(s'); V to Q(s, a~pi) - alpha log pi (rlkit's SAC), at the
             # actor's sample, as rlkit does: one policy and one Q pass serve both losses
             target = b.r + c.discount * (1.0 - b.done) * v_of(st.critic_target, b.s2, b.z)
-            qs = q.apply(cp["q"], b.s, b.z, b.a)[0]
+            qs = Q.apply(cp["Q"], b.s, b.z, b.a)[0]
             v_target = q_pi - alpha_of(st) * logp
-            v_loss = jnp.mean((v_of(cp["v"], b.s, b.z) - jax.lax.stop_gradient(v_target)) ** 2)
+            v_loss = jnp.mean((v_of(cp["V"], b.s, b.z) - jax.lax.stop_gradient(v_target)) ** 2)
             return jnp.mean((qs - jax.lax.stop_gradient(target)) ** 2) + v_loss, jnp.mean(qs)
         a2, logp2 = act(st.policy, b.s2, b.z, key)
-        q2 = jnp.min(q.apply(st.critic_target, b.s2, b.z, a2), axis=0) - alpha_of(st) * logp2
+        q2 = jnp.min(Q.apply(st.critic_target, b.s2, b.z, a2), axis=0) - alpha_of(st) * logp2
         target = jax.lax.stop_gradient(b.r + c.discount * (1.0 - b.done) * q2)
-        qs = q.apply(cp, b.s, b.z, b.a)
+        qs = Q.apply(cp, b.s, b.z, b.a)
         return 0.5 * jnp.mean(jnp.sum((qs - target) ** 2, axis=0)), jnp.mean(qs)
 
     @jax.named_scope("smm.sac")
@@ -133,25 +133,22 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         (lp, (logp, q_pi)), gp = jax.value_and_grad(actor_loss, has_aux=True)(st.policy, st, b, ka)
         logp, q_pi = jax.lax.stop_gradient((logp, q_pi))
         (lq, qmean), gq = jax.value_and_grad(critic_loss, has_aux=True)(st.critic, st, b, kc, logp, q_pi)
-        gq, gp = networks.after_all((gq, gp))   # no parameter copied before its in-place step
-        with jax.named_scope("smm.adam"):
-            upd, c_opt_state = critic_opt.update(gq, st.critic_opt, st.critic)
-            st = st.replace(critic=optax.apply_updates(st.critic, upd), critic_opt=c_opt_state)
-            upd, p_opt_state = policy_opt.update(gp, st.policy_opt, st.policy)
-            st = st.replace(policy=optax.apply_updates(st.policy, upd), policy_opt=p_opt_state)
+        gq, gp = optim.after_all((gq, gp))   # both joined: no parameter copied before its in-place step
+        critic, critic_opt_state = optim.apply(critic_opt, st.critic, st.critic_opt, gq)
+        policy_params, policy_opt_state = optim.apply(policy_opt, st.policy, st.policy_opt, gp)
+        st = st.replace(critic=critic, critic_opt=critic_opt_state, policy=policy_params, policy_opt=policy_opt_state)
         entropy = -jnp.mean(logp)
         la = jnp.zeros(())
         if c.action_entropy and c.learn_alpha:
             @jax.named_scope("smm.alpha")
             def alpha_loss(log_alpha):
-                return log_alpha * jax.lax.stop_gradient(entropy - target_entropy)
-            la, ga = jax.value_and_grad(alpha_loss)(st.log_alpha)
-            upd, a_opt_state = alpha_opt.update(ga, st.alpha_opt, st.log_alpha)
-            st = st.replace(log_alpha=optax.apply_updates(st.log_alpha, upd), alpha_opt=a_opt_state)
+                return log_alpha * jax.lax.stop_gradient(entropy - target_entropy), None
+            log_alpha, alpha_opt_state, la, _ = optim.step(alpha_loss, alpha_opt, st.log_alpha, st.alpha_opt)
+            st = st.replace(log_alpha=log_alpha, alpha_opt=alpha_opt_state)
         with jax.named_scope("smm.target"):
-            online = st.critic["v"] if v1 else st.critic
+            online = st.critic["V"] if v1 else st.critic
             st = st.replace(critic_target=optax.incremental_update(online, st.critic_target, c.tau))
         return st, {"critic_loss": lq, "actor_loss": lp, "alpha_loss": la, "alpha": alpha_of(st),
-                    "q_mean": qmean, "action_entropy": entropy}
+                    "critic_value": qmean, "action_entropy": entropy}
 
-    return SAC(policy, q, init, update, act, q_values)
+    return SAC(policy, Q, init, update, act, critic_values)

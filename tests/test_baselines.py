@@ -8,7 +8,7 @@ import envs
 from smm_jax import default_config, make_train, override
 from smm_jax.density import histogram
 from smm_jax.icm import make_icm
-from smm_jax.rewards import count_bonus, pseudocount, pseudocount_bonus
+from smm_jax.bonus import count_bonus, pseudocount, pseudocount_bonus
 
 
 def _hist(states):

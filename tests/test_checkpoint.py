@@ -34,7 +34,7 @@ def test_round_trip_of_the_whole_train_state(setup, tmp_path):
     assert type(restored) is type(state)
     assert _equal(restored, state)
     assert restored.visits.grid == state.visits.grid           # static field comes from the abstract
-    assert restored.disc is not None and restored.buffer is not None and restored.history is not None
+    assert restored.d is not None and restored.buffer is not None and restored.history is not None
     # and the restored state trains on like the original
     ep = jax.jit(train.epoch)
     (s1, m1), (s2, m2) = ep(state), ep(restored)

@@ -134,7 +134,7 @@ def test_vmapped_init_is_batched_from_the_start_but_its_counters():
     to find its batched carries (each pass batches the scan's whole body again; nested, they
     multiply). On the state as built, the zeros (replay, Adam moments, visits) were unbatched."""
     from jax._src.interpreters.batching import BatchTracer
-    from smm_jax.train import _counters
+    from smm_jax.batching import counters as _counters
 
     cfg = override(default_config("two_state"), TINY)
     env = envs.make("two_state")

@@ -74,7 +74,7 @@ def test_sac_critic_learns_the_terminal_reward_and_alpha_follows_entropy():
     b = _tiny_batch(64, r=2.0, done=1.0)       # terminal transitions: Q* = r exactly
     for i in range(400):
         st, m = upd(st, b, jax.random.key(i))
-    q = sac.q_values(st.critic, b.s, b.z, b.a)
+    q = sac.critic_values(st.critic, b.s, b.z, b.a)
     np.testing.assert_allclose(np.asarray(q), 2.0, atol=0.1)
     # entropy (about 1) is above the target (-5): alpha must have gone down from 1
     assert float(m["alpha"]) < 0.5
@@ -100,7 +100,7 @@ def test_sac_bootstraps_when_not_done_and_no_entropy_mode(variant):
     for i in range(1500):
         st, m = upd(st, b, jax.random.key(i))
     assert float(m["alpha"]) == 0.0
-    np.testing.assert_allclose(np.asarray(sac.q_values(st.critic, b.s, b.z, b.a)), 2.0, atol=0.25)
+    np.testing.assert_allclose(np.asarray(sac.critic_values(st.critic, b.s, b.z, b.a)), 2.0, atol=0.25)
 
 
 def test_override_parses_checks_and_suggests():

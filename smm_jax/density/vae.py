@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from smm_jax import networks
+from smm_jax import optim
 from smm_jax.density.histogram import Grid
 
 
@@ -75,9 +75,8 @@ def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta,
 
     def update(st: VAEState, s, z, key):
         x, z1 = _scale(axes, grid, s), jax.nn.one_hot(z, num_skills)
-        (l, mse), g = jax.value_and_grad(loss, has_aux=True)(st.params, x, z1, key)
-        upd, o = opt.update(networks.after_all(g), st.opt, st.params)
-        return VAEState(optax.apply_updates(st.params, upd), o), {"vae_loss": l, "vae_mse": mse}
+        params, o, l, mse = optim.step(loss, opt, st.params, st.opt, x, z1, key)
+        return VAEState(params, o), {"vae_loss": l, "vae_mse": mse}
 
     def log_prob(st: VAEState, s, z):
         x, z1 = _scale(axes, grid, s), jax.nn.one_hot(z, num_skills)

@@ -5,13 +5,18 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from smm_jax import cli
+from smm_jax.cli.train import build_config
+from smm_jax.runner import Hooks, Runner
 from smm_jax.runs import MetricsLog, read_metrics
 
 TINY = ["--env", "two_state", "--set", "train.total_env_steps=2560", "--set", "train.steps_per_epoch=512",
@@ -90,10 +95,26 @@ def test_train_writes_run_dir(run):
     assert info["status"] == "done" and info["seeds"] == [0] and info["epochs_done"] == n
 
 
+def _ctrl_c_after(epoch: int, times: int = 1) -> Hooks:
+    """Ctrl-C (SIGINT to the main thread) after epoch k's metrics are recorded, ``times`` times."""
+    def hook(e):
+        for _ in range(times if e == epoch else 0):
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+    return Hooks(on_epoch_end=[hook])
+
+
+def _nan_at(epoch: int) -> Hooks:
+    """Seed 0's critic loss turns NaN at epoch k (as the device's metrics would say)."""
+    def hook(e, host):
+        if e == epoch:
+            host["critic_loss"][0], host["nonfinite"][0] = np.nan, True
+    return Hooks(on_metrics=[hook])
+
+
 def test_resume_matches_uninterrupted_run(run, tmp_path, capsys):
     out = tmp_path / "resumed"
     # Stop after epoch 3 (the last checkpoint is epoch 2): resume must redo epoch 3 from it.
-    assert cli.main(["train", *TINY, "--out", str(out), "--stop-after-epochs", "3", "--no-plot"]) == 0
+    assert cli.main(["train", *TINY, "--out", str(out), "--no-plot"], hooks=Hooks(stop_after=3)) == 0
     assert len(read_metrics(out / "metrics.jsonl")) == 3
     assert json.loads((out / "run.json").read_text())["status"] == "stopped"
     capsys.readouterr()
@@ -106,7 +127,7 @@ def test_ctrl_c_checkpoints_the_epoch_in_flight_and_resumes(run, tmp_path, capsy
     out = tmp_path / "ctrl_c"
     # Ctrl-C while epoch 3 runs (epoch 2's state is already donated to it): epoch 3 finishes, is
     # logged and checkpointed, and the run stops; resuming from it reproduces the whole run.
-    rc = cli.main(["train", *TINY, "--out", str(out), "--debug-interrupt-at-epoch", "2", "--no-plot"])
+    rc = cli.main(["train", *TINY, "--out", str(out), "--no-plot"], hooks=_ctrl_c_after(2))
     err = capsys.readouterr().err
     assert rc == cli.EXIT_INTERRUPTED
     assert "stopped after epoch 3 (checkpoint epoch_000003)" in err and f"--resume {out}" in err
@@ -121,8 +142,7 @@ def test_ctrl_c_checkpoints_the_epoch_in_flight_and_resumes(run, tmp_path, capsy
 
 def test_second_ctrl_c_quits_without_saving(tmp_path, capsys):
     out = tmp_path / "ctrl_c2"
-    rc = cli.main(["train", *TINY, "--out", str(out), "--no-plot",
-                   "--debug-interrupt-at-epoch", "3", "--debug-interrupt-at-epoch", "3"])
+    rc = cli.main(["train", *TINY, "--out", str(out), "--no-plot"], hooks=_ctrl_c_after(3, times=2))
     err = capsys.readouterr().err
     assert rc == cli.EXIT_INTERRUPTED
     assert "quit without saving epoch 4" in err and str(out / "checkpoints" / "epoch_000002") in err
@@ -137,7 +157,7 @@ def test_epoch_donates_its_input_state():
     from smm_jax.train import make_train
 
     for seeds in ([0], [0, 1]):
-        runner = cli.Runner(make_train(_tiny_config({"train.total_env_steps": 2560, "train.steps_per_epoch": 512,
+        runner = Runner(make_train(_tiny_config({"train.total_env_steps": 2560, "train.steps_per_epoch": 512,
                                                      "train.learning_starts": 512})), seeds)
         ts = runner.init(runner.keys)
         new, _ = runner.epoch(ts)
@@ -190,7 +210,7 @@ def test_nonfinite_loss_stops_with_exit_3(tmp_path, capsys):
 
 def test_nonfinite_loss_names_last_good_checkpoint(tmp_path, capsys):
     out = tmp_path / "nan3"
-    rc = cli.main(["train", *TINY, "--out", str(out), "--debug-nan-at-epoch", "3", "--no-plot"])
+    rc = cli.main(["train", *TINY, "--out", str(out), "--no-plot"], hooks=_nan_at(3))
     err = capsys.readouterr().err
     assert rc == cli.EXIT_NONFINITE
     assert f"epoch 3/{_epochs()}" in err and "critic_loss" in err and str(out / "checkpoints" / "epoch_000002") in err
@@ -306,22 +326,22 @@ def test_config_file_nested_and_dotted(tmp_path):
                                               "--set", "smm.rl_coeff=0.5", "--steps", "4096"])
     (tmp_path / "c.toml").write_text('method = "sac"\n"train.num_envs" = 4\n[env]\nname = "two_state"\n'
                                      'episode_length = 50\n[sac]\nhidden = [16, 16]\n')
-    cfg = cli.build_config(cfg_args)
+    cfg = build_config(cfg_args)
     assert cfg.env.name == "two_state" and cfg.method == "sac" and cfg.train.num_envs == 4
     assert cfg.env.kwargs() == {"episode_length": 50} and cfg.sac.hidden == (16, 16)
     assert cfg.smm.rl_coeff == 0.5 and cfg.train.total_env_steps == 4096
     assert cfg.smm.num_skills == default_config("two_state", "sac").smm.num_skills
     (tmp_path / "c.yaml").write_text("env.name: two_state\nsmm:\n  num_skills: 3\n")
     cfg_args.config, cfg_args.set, cfg_args.steps = str(tmp_path / "c.yaml"), [], None
-    assert cli.build_config(cfg_args).smm.num_skills == 3
+    assert build_config(cfg_args).smm.num_skills == 3
 
 
 def test_point_star_default_budget_is_small():
     args = cli.build_parser().parse_args(["train"])
-    cfg = cli.build_config(args)
+    cfg = build_config(args)
     assert cfg.env.name == "point_star" and cfg.train.total_env_steps <= cli.QUICK_STEPS["point_star"]
     args = cli.build_parser().parse_args(["train", "--steps", "50000"])
-    assert cli.build_config(args).train.total_env_steps == 50000
+    assert build_config(args).train.total_env_steps == 50000
 
 
 def test_existing_out_is_never_clobbered(tmp_path, capsys):

@@ -4,9 +4,10 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import pytest
 
-from smm_jax import cli, config, parallel
+from smm_jax import config, parallel
 
 SCRIPT = textwrap.dedent('''
     import os
@@ -50,8 +51,4 @@ def test_device_and_seed_count_errors():
         parallel.resolve_devices("3")
     with pytest.raises(config.ConfigError, match="--devices must be"):
         parallel.resolve_devices("many")
-    assert len(parallel.resolve_devices("all")) >= 1
-
-
-def test_cli_methods_are_the_configs():
-    assert cli.METHODS == config.METHODS
+    assert len(parallel.resolve_devices("all")) == len(jax.devices())

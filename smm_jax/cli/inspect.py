@@ -1,0 +1,156 @@
+"""``smm-jax eval``, ``plot`` and ``envs``: read a run directory's config and checkpoints (or an
+env's options) and report on them."""
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+from pathlib import Path
+
+from smm_jax.cli import UsageError, _heavy
+
+def _open_run(path):
+    from smm_jax.config import from_dict  # noqa: PLC0415
+    from smm_jax.runs import RunDir  # noqa: PLC0415
+    from smm_jax.env_spec import spec_of  # noqa: PLC0415
+    from smm_jax.train import make_env  # noqa: PLC0415
+
+    run = RunDir.open(path, flag="run directory")
+    info = run.run_info()
+    cfg = from_dict(run.config_dict())
+    with contextlib.redirect_stdout(io.StringIO()):
+        env = make_env(cfg)
+    return run, info, cfg, env, spec_of(cfg, env).grid
+
+
+def _restore_raw(run, say):
+    """The newest readable checkpoint as saved (nested dicts of numpy arrays), and its path."""
+    from smm_jax import checkpoint  # noqa: PLC0415
+
+    found = checkpoint.list_checkpoints(run.checkpoints)
+    if not found:
+        raise checkpoint.CheckpointError(f"{run} has no checkpoint (train it first)")
+    tried = []
+    for _, path in reversed(found):
+        try:
+            return path, checkpoint.restore(path, None)
+        except Exception as e:  # noqa: BLE001
+            why = checkpoint._one_line(e)
+            tried.append(f"{path.name}: {why}")
+            say(f"checkpoint {path} cannot be read ({why}); trying the previous one")
+    raise checkpoint.CheckpointError(f"no readable checkpoint in {run.checkpoints} (tried {'; '.join(tried)})")
+
+
+def cmd_eval(args) -> int:
+    _heavy()
+    from smm_jax.evaluate import eval_table, evaluate_seeds  # noqa: PLC0415
+    from smm_jax.runs import atomic_write_json, plots  # noqa: PLC0415
+
+    if args.episodes < 1:
+        raise UsageError(f"--episodes must be >= 1 (got {args.episodes})")
+    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    run, info, cfg, env, grid = _open_run(args.run)
+    seeds = info.get("seeds") or [cfg.train.seed]
+    path, raw = _restore_raw(run, say)
+    result, trajectories = evaluate_seeds(cfg, env, raw, seeds, args.episodes, args.seed)
+    result = {"checkpoint": path.name, **result}
+    atomic_write_json(run.path / "eval.json", result)
+    print(eval_table(f"{cfg.env.name} / {cfg.method}", result))
+    say(f"wrote {run.path / 'eval.json'}")
+    if args.render:
+        out = plots.plot_trajectories(trajectories, run.path / "trajectories.png", grid=grid,
+                                      star=getattr(env, "star", None),
+                                      title=f"{cfg.env.name} / {cfg.method}: trajectories (seed {seeds[0]})")
+        say(f"trajectories: {out}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    _heavy()
+    import numpy as np  # noqa: PLC0415
+
+    from smm_jax.runs import plots, read_metrics  # noqa: PLC0415
+
+    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    fmt = args.format
+    opened = [_open_run(p) for p in args.runs]      # all checked before anything is drawn
+    written = []
+    for run, info, cfg, env, grid in opened:
+        seeds = info.get("seeds") or [cfg.train.seed]
+        records = read_metrics(run.metrics_file)
+        if records:
+            written.append(plots.plot_curves([(run.path.name, records)], run.path / f"curves.{fmt}"))
+        else:
+            say(f"{run}: no metrics yet; no curves")
+        try:
+            path, raw = _restore_raw(run, say)
+        except Exception as e:  # noqa: BLE001
+            say(f"{run}: no heatmap ({e})")
+            continue
+        if grid is None:
+            say(f"{run}: no heatmap (no density bounds, so no visit counts)")
+            continue
+        counts = np.asarray(raw["visits"]["counts"])
+        if len(seeds) == 1:
+            counts = counts[None]
+        visits = counts.reshape(counts.shape[:2] + tuple(grid.shape))
+        written.append(plots.plot_heatmaps(
+            visits, grid, run.path / f"heatmap.{fmt}", star=getattr(env, "star", None), seeds=seeds,
+            title=f"{cfg.env.name} / {cfg.method}: visits per skill at {path.name} (log 1+count)"))
+    if len(opened) > 1:
+        out = Path(args.out or f"curves-compare.{fmt}")
+        written.append(plots.plot_curves([(r.path.name, read_metrics(r.metrics_file)) for r, *_ in opened], out))
+    for w in written:
+        print(w)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# envs
+
+def cmd_envs(args) -> int:
+    _heavy()
+    import envs  # noqa: PLC0415
+
+    if not args.render:
+        for name in envs.names() + [None] + envs.brax_names():
+            if name is None:
+                print("\nbrax's envs, as brax:NAME. They declare no density axes or bounds: SMM's histogram q "
+                      "needs --set 'density.axes=[...]' --set 'density.bounds=[[lo,hi],...]'")
+                continue
+            opts, notes = envs.options(name), envs.option_notes(name)
+            print(name)
+            for k, v in opts.items():
+                print(f"    {k} = {v!r}" + (f"    # {notes[k]}" if k in notes else ""))
+        return 0
+    from smm_jax.config_file import parse_sets  # noqa: PLC0415
+
+    sets = parse_sets(args.set)
+    kwargs = {}
+    if sets:
+        from smm_jax.config import EnvConfig, default_config, override  # noqa: PLC0415
+
+        cfg = default_config(args.render)
+        cfg = override(cfg.replace(env=EnvConfig(name=args.render)),
+                       {k if k.startswith("env.") else f"env.{k}": v for k, v in sets.items()}, validate_now=False)
+        kwargs = cfg.env.kwargs()
+    with contextlib.redirect_stdout(io.StringIO()):
+        env = envs.make(args.render, **kwargs)
+    star = getattr(env, "star", None)
+    if star is None:
+        print(f"{args.render} has no maze to draw (nothing rendered)")
+        return 0
+    out = Path(args.out or f"{args.render}.png")
+    from smm_jax.runs import plots  # noqa: PLC0415
+
+    plt = plots.pyplot()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    star.draw(ax)
+    ax.set_title(f"{args.render}: {star.num_halls} halls, length {star.hall_length:g}")
+    plots.save_figure(fig, out)
+    print(out)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+

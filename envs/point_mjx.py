@@ -23,9 +23,8 @@ Contacts: only agent-vs-wall pairs exist (walls are world geoms: contype 0 / con
 contype 1 / conaffinity 0), frictionless (condim 1), solref timeconst = 2 * timestep; Newton solver
 with 1 iteration and 4 line-search iterations (more iterations did not reduce penetration).
 ``jacobian="sparse"`` (MuJoCo's option; our default) factors the 2x2 mass matrix without a dense
-Cholesky: raw env steps/s 1.31-1.53x "dense" on an H100 (N = 16..16384, benchmarks/RESULTS.md),
-1.0-1.1x on 2 CPU cores. The same trajectories as "dense" in free space; at walls the contact
-solve's float path differs (~1e-3 at impact) and walls hold as well (tests/test_envs.py). The
+Cholesky, which raised its raw env steps/s on a GPU (benchmarks/RESULTS.md). The same trajectories as "dense" in free space; at walls the contact
+solve's float path differs (~1e-3 at impact) and walls hold as well (tests/test_point_star.py). The
 result tables name their commit; those made before "sparse" became the default used "dense"
 (``--set env.jacobian=dense`` reproduces them).
 

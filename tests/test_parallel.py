@@ -39,6 +39,7 @@ SCRIPT = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow   # a subprocess with 4 host devices compiles the trainer twice
 def test_sharded_seeds_match_one_device():
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, env=env, timeout=300)

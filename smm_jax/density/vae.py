@@ -2,7 +2,8 @@
 
 Encoder and decoder have one hidden layer (150), the code has 128 dims, the KL weight beta is 0.5
 and Adam's step 1e-2. log q(s|z) is approximated by minus the reconstruction error of the mean
-code, as the released code does. States are scaled to [-1, 1] by the grid's extent first, when the
+code, a deterministic score (the released code decodes a sampled code for SMM's reward, and mu +
+std for its pseudocount: docs/protocol.md). States are scaled to [-1, 1] by the grid's extent first, when the
 run has a grid (density bounds); without one they go in as they are.
 """
 from __future__ import annotations

@@ -51,9 +51,16 @@ def save_figure(fig, path) -> str:
     return str(path)
 
 
+# The epoch's metrics that do not come from the updates (the env's, and the counters).
+ENV_METRICS = {"seed", "epoch", "env_steps", "episodes", "episode_return", "obs_mean", "goal_hits", "r_env",
+               "updates", "nonfinite"}
+
+
 def series(records: list[dict]) -> dict[int, dict[str, np.ndarray]]:
     """{seed: {metric: values by epoch}} from metrics.jsonl records; None -> NaN; derived
-    ``goals_reached`` = fraction of goals with any hit so far."""
+    ``goals_reached`` = fraction of goals with any hit so far. The metrics of the updates (losses,
+    alpha, H[z|s], the reward's terms) are NaN in epochs without an update (the warm-up), whose
+    zeros are no measurement: their curves start at the first learning epoch."""
     by_seed: dict[int, list[dict]] = {}
     for r in records:
         by_seed.setdefault(int(r.get("seed", 0)), []).append(r)
@@ -62,6 +69,9 @@ def series(records: list[dict]) -> dict[int, dict[str, np.ndarray]]:
         recs = sorted(recs, key=lambda r: r.get("epoch", 0))
         keys = {k for r in recs for k, v in r.items() if not isinstance(v, list)}
         s = {k: np.array([np.nan if r.get(k) is None else float(r[k]) for r in recs]) for k in keys}
+        if "updates" in s:
+            for k in keys - ENV_METRICS:
+                s[k][s["updates"] == 0] = np.nan
         hits = [r.get("goal_hits") for r in recs]
         if hits and all(isinstance(h, list) for h in hits) and len(hits[0]) > 0:
             h = np.array([[0.0 if x is None else x for x in row] for row in hits])

@@ -27,7 +27,7 @@ only and lets it tunnel through, hence this step. It reproduces, for this one bo
 
 Box2D's position correction and warm starting have no counterpart here: with one body and static
 walls, they change where a resting contact settles by millimetres. ``benchmarks/box2d_reference``
-holds trajectories of the real Box2D env that ``tests/test_envs.py`` compares this step against.
+holds trajectories of the real Box2D env that ``tests/test_point_star.py`` compares this step against.
 """
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ target puts the fingertips 5 mm above the table, so the fingers never touch it.
 Contacts (explicit ``<pair>``s, everything else excluded): finger-block (x2), block-table,
 block-floor; pyramidal friction cones, condim 3. Solver: Newton, ``iterations`` (default 2) and
 ``ls_iterations`` (default 4); integrator implicitfast (stiff servos); timestep 0.01 s x
-``n_frames`` 4 = 0.04 s per env step (as Fetch). Measured numbers are in tests/test_fetch.py and the
+``n_frames`` 4 = 0.04 s per env step (as Fetch). Measured numbers are in tests/test_fetch_table.py and the
 experiment's report.
 
 Observation (13): gripper xyz (the point between the fingertips), block xyz, gripper opening (inner

@@ -2,7 +2,7 @@
 
 Seeds are independent, so sharding the leading (seed) axis of every input and output with
 ``NamedSharding(mesh, P("seed"))`` lets XLA's SPMD partitioner run each device's seeds with no
-communication at all: 8x the seeds on 8 devices in the same wall time. No pmap.
+communication at all: each device runs its own seeds. No pmap.
 
     mesh = seed_mesh()                                  # all local devices
     init, epoch = sharded(train.init, mesh), sharded(train.epoch, mesh, batch=vmap_epoch)

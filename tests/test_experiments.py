@@ -7,7 +7,7 @@ and ``experiments.merge`` joins their tables. They train, so they are ``slow`` (
 the command line and the statistics have fast tests in test_experiments_command_line.py and
 test_experiments_stats.py. To keep the suite short, the point_star scripts run 4 epochs and a subset
 of their groups, six programs in all: hall_length {SAC, SMM K=1} and ICM (the count and pseudocount
-presets train in test_baselines.py; ICM is the one with its own nets), ablation without its "K=4,
+presets train in test_bonus.py; ICM is the one with its own nets), ablation without its "K=4,
 action entropy" group (a mixture with action entropy trains in num_halls), num_halls at K=2 only
 (its K=1 group is hall_length's but for goal_probs). They share a persistent compilation cache:
 ablation's {SAC, SMM K=1} program is hall_length's, so it runs after hall_length in the same worker

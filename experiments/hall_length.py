@@ -13,8 +13,9 @@ from smm_jax.methods import METHOD_DEFAULTS, SAC_REWARD
 
 SCALES = {
     # smoke: 1 length (compiles dominate) and a quarter update per env step, to run in minutes on a CPU
-    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25},
-    "paper": {"lengths": (5.0, 10.0, 15.0, 20.0), "epochs": 100, "hidden": (300, 300)},
+    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25, "eval_episodes": 4},
+    # eval: 10 episodes of 100 steps after each epoch, the released code's 1000 evaluation steps
+    "paper": {"lengths": (5.0, 10.0, 15.0, 20.0), "epochs": 100, "hidden": (300, 300), "eval_episodes": 10},
 }
 SEEDS = {"smoke": 2, "paper": 20}
 SAC = SAC_REWARD   # leaves: SAC runs in the K = 1 program beside SMM K=1
@@ -33,16 +34,32 @@ def base_config(scale: dict, epochs: int, num_halls: int = 3, goal_probs=None):
         "env.num_halls": num_halls,
         "env.goal_probs": list(goal_probs) if goal_probs is not None else [1.0] + [0.0] * (num_halls - 1),
         "train.steps_per_epoch": 1000, "train.total_env_steps": 1000 * epochs, "train.num_envs": 8,
-        "train.updates_per_env_step": scale.get("updates_per_env_step", 1.0), "sac.hidden": h, "smm.disc_hidden": h})
+        "train.updates_per_env_step": scale.get("updates_per_env_step", 1.0), "sac.hidden": h, "smm.disc_hidden": h,
+        "train.eval_episodes": scale.get("eval_episodes", 0)})
+
+
+EVAL_PER_SEED = "eval epochs per seed (0: never)"
 
 
 def time_to_goal_table(results, xs, xname: str, budget: int):
     """Rows (method, x, reached, median, mean [CI], per-seed epochs) and the header, from censored
-    summaries; the per-seed column lets tables of separate runs be merged and re-plotted."""
+    summaries; the per-seed column lets tables of separate runs be merged and re-plotted. Summaries
+    with an ``eval`` one (the first epoch whose evaluation episodes reach the goal) add its
+    reached, median and per-seed columns."""
     header = ["method", xname, "reached", "median epochs to goal", "mean epochs to goal [95% CI]",
               "epochs per seed (0: never)"]
-    rows = [[label, f"{x:g}", *stats.fmt_censored(by_x[x]), " ".join(map(str, by_x[x]["first"]))]
-            for label, by_x in results.items() for x in xs if x in by_x]
+    with_eval = any("eval" in s for by_x in results.values() for s in by_x.values())
+    if with_eval:
+        header += ["reached in eval", "median epochs to goal in eval", EVAL_PER_SEED]
+    rows = []
+    for label, by_x in results.items():
+        for x in (x for x in xs if x in by_x):
+            s = by_x[x]
+            row = [label, f"{x:g}", *stats.fmt_censored(s), " ".join(map(str, s["first"]))]
+            if with_eval:
+                e = s.get("eval")
+                row += [*stats.fmt_censored(e)[:2], " ".join(map(str, e["first"]))] if e else ["", "", ""]
+            rows.append(row)
     return header, rows
 
 
@@ -73,7 +90,10 @@ def time_to_goal_sweep(args, rep, base, xs, epochs: int, groups, plot_title: str
         return override(base, {"env.hall_length": float(x), **static})
 
     def summarize(m, cfg):
-        return stats.censored_summary(stats.epochs_to_goal(m["goal_hits"], goals), epochs)
+        s = stats.censored_summary(stats.epochs_to_goal(m["goal_hits"], goals), epochs)
+        if "eval_goal_hits" in m:   # the first epoch whose evaluation episodes of the mixture reach it
+            s["eval"] = stats.censored_summary(stats.epochs_to_goal(m["eval_goal_hits"], goals), epochs)
+        return s
 
     engine.sweep(rep, xs, command_line.select_groups(args, groups), build, summarize, write, args.seeds,
                  args.compile_workers)
@@ -95,7 +115,10 @@ def main(argv=None):
         f"{epochs} epochs of 1000 env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} "
         f"updates per env step, nets {list(base.sac.hidden)}, reward scale {base.smm.reward_scale:g}, "
         f"{base.train.learning_starts} warm-up steps ({base.train.warmup_actions} actions)); 'reached' = hall 0's goal "
-        "region was entered at least once during training. Baselines (SAC + coeff x bonus): "
+        "region was entered at least once during training; 'in eval' = by one of the "
+        f"{base.train.eval_episodes} evaluation episodes of the mixture after an epoch (z ~ p(z), "
+        f"{'sampled' if base.train.eval_actions == 'sample' else 'mean'} actions, as the released code's "
+        "evaluation). Baselines (SAC + coeff x bonus): "
         + ", ".join(f"{n} coeff {METHOD_DEFAULTS[n]['bonus.coeff']:g}" for n in ("count", "pseudocount", "icm"))
         + " (count: 1/sqrt(N(s)) from the visitation histogram; pseudocount: from the VAE's "
         "prediction gain; ICM: forward-model error).")

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments import report, stats
-from experiments.hall_length import time_to_goal_plot, time_to_goal_table
+from experiments.hall_length import EVAL_PER_SEED, time_to_goal_plot, time_to_goal_table
 from smm_jax.runs.rundir import atomic_write_text
 
 PER_SEED = "epochs per seed (0: never)"
@@ -57,7 +57,9 @@ def read_table(source) -> dict:
         if not all(v.isdigit() for v in per_seed):
             raise MergeError(f"{path}: row {cells[0]!r} at {header[1]} {cells[1]} has no per-seed epochs "
                              f"({' '.join(per_seed)!r}); only tables with them can be merged")
-        rows.append((cells[0], float(cells[1]), [int(v) for v in per_seed]))
+        ev = cells[header.index(EVAL_PER_SEED)].split() if EVAL_PER_SEED in header else []
+        rows.append((cells[0], float(cells[1]), [int(v) for v in per_seed],
+                     [int(v) for v in ev] if ev and all(v.isdigit() for v in ev) else None))
     if methods:
         wanted = [m.strip() for m in methods.split(",")]
         missing = [m for m in wanted if m not in {r[0] for r in rows}]
@@ -118,12 +120,14 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
                                  f"{first[key]!r}; only runs of the same figure and budget merge")
     results, source = {}, {}
     for t in tables:
-        for label, x, per_seed in t["rows"]:
+        for label, x, per_seed, per_seed_eval in t["rows"]:
             if (label, x) in source:
                 raise MergeError(f"{label!r} at {first['xname']} {x:g} is in both {source[label, x]} "
                                  f"and {t['path']}; drop it from one run before merging")
             source[label, x] = t["path"]
             results.setdefault(label, {})[x] = stats.censored_summary(np.array(per_seed), first["budget"])
+            if per_seed_eval is not None:
+                results[label][x]["eval"] = stats.censored_summary(np.array(per_seed_eval), first["budget"])
     xs = sorted({x for by_x in results.values() for x in by_x})
     header, rows = time_to_goal_table(results, xs, first["xname"], first["budget"])
     seeds = sorted({s["n"] for by_x in results.values() for s in by_x.values()})
@@ -137,7 +141,7 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
         parts += paired_table(results, xs, first["xname"], first["budget"], pairs)
     parts += [*first["notes"], "- 95% intervals: percentile bootstrap over seeds, 10k resamples"]
     for i, t in enumerate(tables, 1):
-        cells = ", ".join(f"{label} @ {x:g}" for label, x, _ in t["rows"])
+        cells = ", ".join(f"{label} @ {x:g}" for label, x, *_ in t["rows"])
         details = "; ".join(f"{k}: {v.split(' (95% intervals')[0]}" for k, v in t["run"].items())
         if t["merged_from"]:
             details = f"a merged table ({t['path']}), whose runs were: " + " | ".join(t["merged_from"])

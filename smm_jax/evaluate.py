@@ -85,12 +85,12 @@ def hall_fractions(counts, env, grid):
     return frac / jnp.maximum(jnp.sum(c), 1e-12)
 
 
-def make_rollout(cfg, env, horizon: int | None = None):
+def make_rollout(cfg, env, horizon: int | None = None, actions: str = "sample"):
     """``rollout(params, actor, z, key) -> (obs (E, T, obs), goal (E, T), reward (E, T), alive (E, T))``.
 
     ``params`` is a stack of policy params with a leading axis; episode e acts with
     ``params[actor[e]]`` and skill ``z[e]``; actions are sampled (the stochastic policy whose state
-    marginal was trained). ``alive`` is 1 up to and including the step that ends the episode (an env
+    marginal was trained), or with ``actions="mean"`` the tanh of the policy's mean. ``alive`` is 1 up to and including the step that ends the episode (an env
     that terminates, as ant_star does) and 0 after it, where the scan keeps stepping; the goal is
     then -1 and the reward 0, so the steps after a termination count nowhere."""
     K = cfg.smm.num_skills
@@ -105,7 +105,10 @@ def make_rollout(cfg, env, horizon: int | None = None):
 
         def step(carry, k):
             state, alive = carry
-            a, _ = sac.act(params, state.obs, z1, k)
+            if actions == "mean":
+                a = jnp.tanh(sac.policy.apply(params, state.obs, z1)[0])
+            else:
+                a, _ = sac.act(params, state.obs, z1, k)
             state = env.step(state, a)
             goal = state.metrics["goal"].astype(jnp.int32) if spec.num_goals > 0 else jnp.full((), -1)
             goal = jnp.where(alive, goal, -1)

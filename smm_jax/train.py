@@ -17,6 +17,10 @@ that loop give the same numbers. ``jax.vmap(train)(keys)`` runs seeds as one pro
 epoch: ``jax.vmap(train.init)`` and ``vmap_epoch(train.epoch)``); ``jax.vmap(lambda c, k:
 make_train(c, env)(k))(config.stack(cfg, ...), keys)`` sweeps hyperparameters too.
 
+With ``train.eval_episodes`` E > 0 each epoch ends with E evaluation episodes of the mixture
+(z ~ p(z); ``eval_return``, and ``eval_goal_hits``: the share of them that enter each goal), as the
+released code's evaluation paths; they draw from a key of their own, so the run does not change.
+
 The pieces live in their own modules: the env's needs (``env_spec``), q (``density``), d
 (``discriminator``), the reward (``rewards``), the baselines' bonuses (``bonus``), SAC (``sac``),
 the policy snapshots (``history``), the replay (``replay``) and the batching helpers
@@ -40,6 +44,7 @@ from smm_jax.bonus import make_bonus
 from smm_jax.density import histogram, make_density
 from smm_jax.discriminator import make_discriminator
 from smm_jax.env_spec import spec_of
+from smm_jax.evaluate import make_rollout
 from smm_jax.rewards import smm_reward
 from smm_jax.sac import Batch, SACState, make_sac
 
@@ -98,6 +103,8 @@ def make_train(cfg: config_lib.Config, env=None):
     spec = spec_of(cfg, env)
     obs_size, act_size, num_goals, grid = env.observation_size, env.action_size, spec.num_goals, spec.grid
     log_pz = -jnp.log(float(K))
+    E = t.eval_episodes
+    rollout = make_rollout(cfg, env, spec.episode_length, t.eval_actions) if E > 0 else None
     wrapped = EpisodeWrapper(env, spec.episode_length, 1)
     v_reset, v_step = jax.vmap(wrapped.reset), jax.vmap(wrapped.step)
     sac = make_sac(cfg.sac, obs_size, act_size, K)
@@ -256,6 +263,14 @@ def make_train(cfg: config_lib.Config, env=None):
         losses = [metrics[k] for k in ("critic_loss", "actor_loss", "alpha_loss", "disc_loss", "vae_loss",
                                        "icm_loss") if k in metrics]
         metrics["nonfinite"] = ~jnp.all(jnp.isfinite(jnp.stack(losses)))
+        if E > 0:   # E episodes of the mixture (z ~ p(z)), from a key of their own: the run is unchanged
+            k_z, k_roll = jax.random.split(jax.random.fold_in(ts.rng, 1))
+            z = jax.random.categorical(k_z, ts.z_logits, shape=(E,))
+            _, goal, reward, _ = rollout(jax.tree.map(lambda p: p[None], ts.sac.policy), jnp.zeros(E, jnp.int32), z,
+                                         k_roll)
+            metrics["eval_return"] = jnp.mean(jnp.sum(reward, -1))
+            entered = jnp.any(goal[..., None] == jnp.arange(num_goals), axis=1)          # (E, goals)
+            metrics["eval_goal_hits"] = jnp.mean(entered.astype(jnp.float32), axis=0)   # share of episodes
         if H > 0:
             hist, count = history.take(ts.history, ts.history_count, ts.sac.policy,
                                        ts.epoch % c.history_every_epochs == 0)

@@ -13,6 +13,7 @@ HISTORY_SAMPLING = ("uniform", "exponential", "last")
 WARMUP_ACTIONS = ("policy", "uniform")
 REWARD_STATES = ("s", "s2")
 SAC_VARIANTS = ("v1", "twin_q")
+EVAL_ACTIONS = ("sample", "mean")
 
 
 class ConfigError(ValueError):
@@ -49,6 +50,8 @@ def validate(cfg):
          f"<= train.buffer_capacity={t.buffer_capacity} (got {t.batch_size})")
     need(q.kind in DENSITIES, "density.kind", "one of " + ", ".join(DENSITIES))
     need(s.variant in SAC_VARIANTS, "sac.variant", "one of " + ", ".join(SAC_VARIANTS))
+    need(t.eval_episodes >= 0, "train.eval_episodes", f"an integer >= 0 (got {t.eval_episodes})")
+    need(t.eval_actions in EVAL_ACTIONS, "train.eval_actions", "one of " + ", ".join(EVAL_ACTIONS))
     need(t.warmup_actions in WARMUP_ACTIONS, "train.warmup_actions", "one of " + ", ".join(WARMUP_ACTIONS))
     need(d.reward_state in REWARD_STATES, "smm.reward_state", "one of " + ", ".join(REWARD_STATES))
     need(cfg.bonus.kind in BONUSES, "bonus.kind", "one of " + ", ".join(BONUSES))

@@ -31,3 +31,10 @@ def test_stack_rejects_static_fields():
     assert st.sac.learning_rate.shape == (2,) and st.smm.reward_scale.shape == (2,)
     with pytest.raises(ConfigError, match="static"):
         stack(cfg, {"smm.num_skills": [1, 2]})
+
+
+def test_evaluation_keys_are_checked():
+    with pytest.raises(ConfigError, match="train.eval_actions must be one of sample, mean"):
+        override(default_config("point_star"), {"train.eval_actions": "greedy"})
+    with pytest.raises(ConfigError, match="train.eval_episodes must be an integer >= 0"):
+        override(default_config("point_star"), {"train.eval_episodes": -1})

@@ -221,3 +221,22 @@ def test_episodes_act_with_historical_snapshots():
     assert int(ts.history_count) == 6                       # a snapshot after each of the 6 epochs
     assert np.all(np.asarray(ts.actor) < 3)                 # no episode acts with the current policy
     assert not bool(np.any(m["nonfinite"]))
+
+
+def test_evaluation_episodes_leave_the_run_unchanged():
+    """train.eval_episodes adds the mixture's evaluation (sampled or mean actions) to each epoch's
+    metrics and changes none of the run's own numbers."""
+    small = {"train.total_env_steps": 1000, "train.steps_per_epoch": 500, "train.learning_starts": 250,
+             "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
+             "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16)}
+    env = envs.make("point_star")
+    cfg = override(default_config("point_star"), small)
+    plain = jax.jit(make_train(cfg, env))(jax.random.key(0))[1]
+    for actions in ("sample", "mean"):
+        m = jax.jit(make_train(override(cfg, {"train.eval_episodes": 6, "train.eval_actions": actions}), env))(
+            jax.random.key(0))[1]
+        for k, v in plain.items():
+            np.testing.assert_array_equal(np.asarray(v), np.asarray(m[k]), err_msg=k)
+        hits = np.asarray(m["eval_goal_hits"])
+        assert hits.shape == (2, 3) and np.all((hits >= 0) & (hits <= 1)) and np.all(np.isfinite(m["eval_return"]))
+        assert np.all(np.isclose(hits * 6, np.round(hits * 6)))          # a share of 6 episodes

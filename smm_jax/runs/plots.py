@@ -53,7 +53,7 @@ def save_figure(fig, path) -> str:
 
 # The epoch's metrics that do not come from the updates (the env's, and the counters).
 ENV_METRICS = {"seed", "epoch", "env_steps", "episodes", "episode_return", "obs_mean", "goal_hits", "r_env",
-               "updates", "nonfinite"}
+               "updates", "nonfinite", "eval_return", "eval_goal_hits"}
 
 
 def series(records: list[dict]) -> dict[int, dict[str, np.ndarray]]:

@@ -40,6 +40,7 @@ _REGISTRY: dict[str, tuple[str, str]] = {
     "two_state": ("envs.two_state", "TwoState"),
     "bandit": ("envs.bandit", "Bandit"),
     "fetch_table": ("envs.fetch_table", "FetchTable"),
+    "fetch": ("envs.fetch", "Fetch"),
 }
 
 

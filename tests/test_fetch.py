@@ -1,0 +1,170 @@
+"""fetch: gym's Fetch pick-and-place model in MJX (envs/fetch.py); skipped without gymnasium-robotics.
+
+Fast tests: the model edits, the missing-extra error, options, reward terms, off-table test, goals.
+Physics tests (slow: one vmapped 50-step rollout of 8 episodes shares a single compile, ~1 min of
+compilation on 2 shared cores): the block rests, a scripted push moves it, the off-table termination
+fires, random episodes mostly keep the block on the table.
+"""
+import builtins
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("gymnasium_robotics")
+
+import envs  # noqa: E402
+from envs import fetch as F  # noqa: E402
+
+T = 50
+
+
+@pytest.fixture(scope="module")
+def env():
+    return envs.make("fetch")
+
+
+def test_model_edits_leave_only_fingers_block_table_floor_colliding():
+    import mujoco
+    from mujoco import mjx
+
+    m = F.fetch_spec().compile()
+    colliding = {m.geom(i).name for i in range(m.ngeom) if m.geom_contype[i] or m.geom_conaffinity[i]}
+    assert colliding == {"robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link", "object0", "table0", "floor0"}
+    assert m.nmesh == 18 and m.nmocap == 1 and m.neq == 1 and m.opt.timestep == 0.002   # arm kept as shipped
+    mjx.put_model(m)                                                # MJX takes it
+    with pytest.raises(NotImplementedError):                        # ... and would not take the shipped one
+        mjx.put_model(mujoco.MjModel.from_xml_path(F.model_path()))
+
+
+def test_missing_package_names_the_extra(monkeypatch):
+    real = builtins.__import__
+
+    def fake(name, *a, **k):
+        if name.startswith("gymnasium_robotics"):
+            raise ImportError(name)
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", fake)
+    with pytest.raises(envs.EnvError, match=r"pip install -e '\.\[fetch\]'") as e:
+        envs.make("fetch")
+    assert "\n" not in str(e.value)
+
+
+def test_options_are_checked():
+    for bad in ({"task": "pick"}, {"reward": "x"}, {"distance_threshold": 0}, {"init_object_pos": "left"},
+                {"terminate_upon_failure": 1}):
+        with pytest.raises(envs.EnvError, match=next(iter(bad))):
+            envs.make("fetch", **bad)
+
+
+def test_contract_and_reset(env):
+    assert "fetch" in envs.names() and env.observation_size == 25 and env.action_size == 4
+    assert env.num_goals == 0 and env.default_episode_length == 50 and env.density_axes == (3, 4, 5)
+    assert abs(float(env.dt) - 0.04) < 1e-6
+    s = env.reset(jax.random.key(0))
+    assert s.obs.shape == (25,)
+    np.testing.assert_allclose(s.obs[0:3], [1.342, 0.749, 0.535], atol=2e-3)    # gym's initial grip position
+    np.testing.assert_allclose(s.obs[3:6], [1.3, 0.73, 0.425], atol=2e-3)       # block at the table centre
+    assert float(s.metrics["goal"]) == -1.0 and float(s.metrics["block_on_table"]) == 1.0
+
+
+def test_released_reward_terms(env):
+    obs = jnp.zeros(25).at[0:3].set(jnp.array([1.3, 0.73, 0.48])).at[3:6].set(jnp.array([1.3, 0.73, 0.425]))
+    a = jnp.array([1.0, 0.0, 0.0, 1.0])
+    t = env.reward_terms(obs, a)
+    assert float(t["object_gripper_indicator"]) == pytest.approx(0.1)
+    assert float(t["action_penalty"]) == pytest.approx(-0.2)
+    assert float(t["object_off_table"]) == 0.0
+    far = obs.at[3:6].set(jnp.array([1.3, 0.73, 0.1]))          # on the floor
+    assert float(env.reward_terms(far, a)["object_off_table"]) == -20.0
+    assert float(env.reward_terms(far, a)["object_gripper_indicator"]) == 0.0
+    paper = envs.make("fetch", reward="paper").reward_terms(obs, a)
+    assert float(paper["r_goal"]) == 1.0 and float(paper["r_action"]) == pytest.approx(-2.0)
+    assert float(paper["r_robot"]) == pytest.approx(-0.055 ** 2, rel=1e-4)
+
+
+def test_off_table_region():
+    on = np.array([[1.3, 0.73, 0.425], [1.01, 0.35, 0.421]])
+    off = np.array([[1.3, 0.73, 0.41], [0.99, 0.73, 0.43], [1.61, 0.73, 0.43], [1.3, 0.33, 0.43], [1.3, 1.13, 0.43]])
+    assert (np.asarray(F.Fetch.off_table(jnp.asarray(on))) == 0).all()
+    assert (np.asarray(F.Fetch.off_table(jnp.asarray(off))) == 1).all()
+
+
+def test_goals_uniform_on_table_and_goal_fires_within_threshold(env):
+    g = jax.vmap(env.sample_goal)(jax.random.split(jax.random.key(1), 2000))
+    assert (g[:, 0] >= 1.1).all() and (g[:, 0] <= 1.5).all() and (g[:, 1] >= 0.44).all() and (g[:, 1] <= 1.02).all()
+    assert (g[:, 2] == F.TABLE_HEIGHT).all() and float(g[:, 0].std()) > 0.1
+    genv = envs.make("fetch", task="goal")
+    assert genv.num_goals == 1 and not genv.terminate and env.terminate
+    np.testing.assert_allclose(genv.goal, F.TEST_GOAL)
+    block = jnp.array([1.3, 0.73, 0.425])
+    obs = jnp.zeros(25).at[3:6].set(block)
+    for shift, inside in ((0.09, True), (0.11, False)):
+        e = genv.with_goal(block + jnp.array([shift, 0.0, 0.0]))
+        assert bool(e.in_goal(block)) == inside
+        assert float(e.reward_terms(obs, jnp.zeros(4))["object_goal_indicator"]) == float(inside)
+        assert float(e._metrics(obs)["goal"]) == (0.0 if inside else -1.0)
+
+
+# ---- physics: one compiled rollout ---------------------------------------------------------------
+
+def _push_actions():
+    """Open loop: close the fingers, go to the block's +y side, down to its height, push along -y."""
+    a = [[-0.8, 1, 0, -1], [-0.2, 0.4, 0, -1]] + [[0, 0, 0, -1]] * 4 + [[0, 0, -1, -1]] * 3
+    a += [[0, 0, -0.4, -1]] + [[0, 0, 0, -1]] * 2 + [[0, -1, 0, -1]] * 6
+    return np.array(a + [[0, 0, 0, -1]] * (T - len(a)), np.float32)
+
+
+@pytest.fixture(scope="module")
+def rollouts(env):
+    """8 episodes of T steps: 0 still, 1 push, 2 block placed over the table's corner, 3-7 random."""
+    off_env = envs.make("fetch", init_object_pos="off_table")
+    center, corner = env.reset(jax.random.key(0)), off_env.reset(jax.random.key(0))
+    starts = [center, center, corner] + [center] * 5
+    starts = jax.tree.map(lambda *x: jnp.stack(x), *starts)
+    acts = np.zeros((8, T, 4), np.float32)
+    acts[1] = _push_actions()
+    acts[3:] = np.random.default_rng(0).uniform(-1, 1, (5, T, 4))
+
+    def episode(s, actions):
+        def f(s, a):
+            s = env.step(s, a)
+            return s, (s.obs, s.reward, s.done)
+        return jax.lax.scan(f, s, actions)[1]
+
+    obs, rew, done = jax.jit(jax.vmap(episode))(starts, jnp.asarray(acts))
+    return np.asarray(obs), np.asarray(rew), np.asarray(done)
+
+
+@pytest.mark.slow
+def test_block_rests_on_the_table(rollouts):
+    obs, rew, done = rollouts
+    # batched (vmap) float32 MJX lets the resting block creep a few mm in 50 steps (envs/fetch.py)
+    assert np.abs(obs[0, :, 3:5] - [1.3, 0.73]).max() < 0.01 and np.abs(obs[0, :, 5] - 0.425).max() < 2e-3
+    assert np.abs(obs[0, :, 0:3] - obs[0, 0, 0:3]).max() < 0.01      # the arm holds its place (sags ~6 mm)
+    assert (done[0] == 0).all() and np.allclose(rew[0], 0.0)          # no off-table, gripper 11 cm away
+
+
+@pytest.mark.slow
+def test_scripted_push_moves_the_block(rollouts):
+    obs, _, done = rollouts
+    moved = np.linalg.norm(obs[1, -1, 3:5] - [1.3, 0.73])
+    assert moved > 0.05, moved
+    assert obs[1, -1, 4] < 0.73 - 0.05 and abs(obs[1, -1, 5] - 0.425) < 5e-3 and (done[1] == 0).all()
+
+
+@pytest.mark.slow
+def test_off_table_termination_fires(rollouts):
+    obs, rew, done = rollouts
+    assert done[2, 0] == 0 and done[2].any()                     # starts on, falls off
+    k = int(np.argmax(done[2]))
+    assert obs[2, k, 5] < F.TABLE_HEIGHT and rew[2, k] <= -20.0 + 1e-6
+
+
+@pytest.mark.slow
+def test_random_episodes_mostly_keep_the_block_on_the_table(rollouts):
+    obs, _, done = rollouts
+    kept = (done[3:] == 0).all(1)
+    assert kept.mean() >= 0.8, kept

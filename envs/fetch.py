@@ -1,22 +1,7 @@
 """The real Fetch robot in MJX: gym's FetchPickAndPlace model, as the released SMM code's ManipulationEnv.
 
-Model: ``fetch/pick_and_place.xml`` and its meshes from the ``gymnasium-robotics`` package (the optional
-extra ``pip install -e '.[fetch]'``), loaded with ``mujoco.MjSpec`` and edited by ``fetch_spec`` so MJX
-takes it and runs it fast; the arm keeps its real kinematics and inertias (every body has an explicit
-``<inertial>``, so no geom changes a mass):
-  * collisions only between the two fingers, the block, the table and the floor, chosen by
-    contype/conaffinity bits (fingers-block, fingers-table, block-table, block-floor); every link mesh
-    (arm, torso, head, base, gripper palm) is visual only (contype = conaffinity = 0). MJX rejects the
-    model as it ships: it has no plane-mesh collision with a margin, and mesh-mesh collisions would be
-    slow anyway. The geoms keep their own friction / condim / solref / solimp, so the contacts that
-    remain are the model's;
-  * the solver's ``iterations`` / ``ls_iterations`` (the model: Newton 100 / 50) are options, 20 / 20 by
-    default (the solver stops once converged, so the cap costs little). Known issue: under ``vmap`` the
-    resting block creeps on the table (float32; 5-8 mm in 50 steps, the same at 4 / 8 and 20 / 20
-    iterations); unbatched at 20 / 20 it stays within 0.1 mm; MuJoCo C (float64) holds it. Cause open.
-    Likewise the gripper sags ~6 mm in 50 zero-action steps in MJX (the mocap follows the body), not in C;
-  * nothing else: the mocap weld, the fingers' position servos (kp 30000, ctrlrange 0..0.2), the
-    timestep 0.002 s and Euler integration are the model's.
+Model: gym's, edited for MJX by ``envs.fetch_model.fetch_spec`` (collisions only between the fingers,
+the block, the table and the floor; see that module).
 
 Episode start (as gym's ``_env_setup`` + the release's ``reset``): computed once with MuJoCo (C) at
 construction: the base at slide0/1 = 0.405 / 0.48, the mocap weld reset, the mocap moved to gym's
@@ -53,11 +38,7 @@ below the table top to 25 cm above it.
 """
 from __future__ import annotations
 
-import contextlib
 import copy
-import io
-import os
-import warnings
 
 import jax
 import jax.numpy as jnp
@@ -71,12 +52,12 @@ from brax.mjx.pipeline import _reformat_contact
 from mujoco import mjx
 
 import envs as _envs
+from envs.fetch_model import fetch_spec, mat2euler
 
 NAME = "fetch"
 TASKS = ("explore", "goal")
 REWARDS = ("released", "paper")
 INIT_OBJECT_POS = ("center", "uniform", "off_table")
-EXTRA = "pip install -e '.[fetch]'"
 
 # the release's table (rlkit/envs/manipulation_env.py)
 TABLE_HEIGHT = 0.42
@@ -95,9 +76,6 @@ INITIAL_QPOS = {"robot0:slide0": 0.405, "robot0:slide1": 0.48, "robot0:slide2": 
                 "object0:joint": [1.25, 0.53, 0.4, 1.0, 0.0, 0.0, 0.0]}
 GRIPPER_EXTRA_HEIGHT = 0.2
 FINGERS = ("robot0:r_gripper_finger_joint", "robot0:l_gripper_finger_joint")   # gym's order
-FINGER_GEOMS = ("robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link")
-# collision bits: fingers hit block and table; block hits table and floor (nothing else collides)
-_BITS = {"finger": (2, 0), "object0": (1, 2), "table0": (0, 3), "floor0": (0, 1)}
 
 
 def _is_num(v) -> bool:
@@ -106,45 +84,6 @@ def _is_num(v) -> bool:
 
 def _is_int(v, lo) -> bool:
     return isinstance(v, int) and not isinstance(v, bool) and v >= lo
-
-
-def model_path() -> str:
-    """Path of gymnasium-robotics' fetch/pick_and_place.xml; EnvError naming the extra if it is missing."""
-    try:   # its import prints a notice on the Adroit envs; only its files are used
-        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()), \
-                warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            import gymnasium_robotics
-    except ImportError:
-        raise _envs.EnvError(f"{NAME}: needs the gymnasium-robotics package: {EXTRA}") from None
-    path = os.path.join(os.path.dirname(gymnasium_robotics.__file__), "envs", "assets", "fetch",
-                        "pick_and_place.xml")
-    if not os.path.exists(path):
-        raise _envs.EnvError(f"{NAME}: {path} not found in gymnasium-robotics; reinstall it: {EXTRA}")
-    return path
-
-
-def fetch_spec(iterations: int = 20, ls_iterations: int = 20) -> mujoco.MjSpec:
-    """gym's pick-and-place model, MJX-ready (see the module docstring for the edits)."""
-    spec = mujoco.MjSpec.from_file(model_path())
-    for g in spec.geoms:
-        if g.parent.name == "table0":
-            g.name = "table0"              # the table's geom is unnamed in the XML
-        key = "finger" if g.name in FINGER_GEOMS else g.name
-        g.contype, g.conaffinity = _BITS.get(key, (0, 0))
-    spec.option.iterations = iterations
-    spec.option.ls_iterations = ls_iterations
-    return spec
-
-
-def mat2euler(mat):
-    """gym's ``rotations.mat2euler`` for one 3x3 matrix."""
-    cy = jnp.sqrt(mat[2, 2] ** 2 + mat[1, 2] ** 2)
-    cond = cy > np.finfo(np.float64).eps * 4.0
-    ez = jnp.where(cond, -jnp.arctan2(mat[0, 1], mat[0, 0]), -jnp.arctan2(-mat[1, 0], mat[1, 1]))
-    ey = -jnp.arctan2(-mat[0, 2], cy)
-    ex = jnp.where(cond, -jnp.arctan2(mat[1, 2], mat[2, 2]), 0.0)
-    return jnp.stack([ex, ey, ez])
 
 
 class Fetch(PipelineEnv):

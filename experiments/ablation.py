@@ -11,8 +11,8 @@ from experiments import command_line, report
 from experiments.hall_length import SAC, TARGET_GOAL, base_config, time_to_goal_sweep
 
 SCALES = {
-    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25},
-    "paper": {"lengths": (10.0, 20.0), "epochs": 100, "hidden": (300, 300)},
+    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25, "eval_episodes": 4},
+    "paper": {"lengths": (10.0, 20.0), "epochs": 100, "hidden": (300, 300), "eval_episodes": 10},
 }
 SEEDS = {"smoke": 2, "paper": 20}
 NO_SE = {"smm.state_entropy_coeff": 0.0}
@@ -39,7 +39,8 @@ def main(argv=None):
         f"env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} updates per env step, nets "
         f"{list(base.sac.hidden)}). The four ablation rows use K=4 (latent-conditional coefficient 1), "
         "so 'neither' still has the discriminator term log d(z|s); SAC (K=1, no SMM terms) is the "
-        "paper's 'neither' in the strict sense.")
+        "paper's 'neither' in the strict sense. 'in eval': reached by one of the "
+        f"{base.train.eval_episodes} evaluation episodes of the mixture (sampled actions) after an epoch.")
     return time_to_goal_sweep(args, rep, base, xs, epochs, GROUPS,
                               f"ablation, point_star ({args.scale} scale, {args.seeds} seeds, 95% CI)",
                               goals=[TARGET_GOAL])

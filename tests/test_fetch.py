@@ -16,6 +16,7 @@ pytest.importorskip("gymnasium_robotics")
 
 import envs  # noqa: E402
 from envs import fetch as F  # noqa: E402
+from envs import fetch_model  # noqa: E402
 
 T = 50
 
@@ -29,13 +30,13 @@ def test_model_edits_leave_only_fingers_block_table_floor_colliding():
     import mujoco
     from mujoco import mjx
 
-    m = F.fetch_spec().compile()
+    m = fetch_model.fetch_spec().compile()
     colliding = {m.geom(i).name for i in range(m.ngeom) if m.geom_contype[i] or m.geom_conaffinity[i]}
     assert colliding == {"robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link", "object0", "table0", "floor0"}
     assert m.nmesh == 18 and m.nmocap == 1 and m.neq == 1 and m.opt.timestep == 0.002   # arm kept as shipped
     mjx.put_model(m)                                                # MJX takes it
     with pytest.raises(NotImplementedError):                        # ... and would not take the shipped one
-        mjx.put_model(mujoco.MjModel.from_xml_path(F.model_path()))
+        mjx.put_model(mujoco.MjModel.from_xml_path(fetch_model.model_path()))
 
 
 def test_missing_package_names_the_extra(monkeypatch):

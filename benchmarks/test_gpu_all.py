@@ -1,5 +1,6 @@
-"""gpu_all.sh runs in one device call that cannot be retried cheaply, so every command it holds must
-name a kept benchmark and pass it only arguments that benchmark's parser accepts."""
+"""gpu_all.sh runs its benchmarks one after another, unattended, so a line that fails wastes its
+share of the run: every command it holds must name a kept benchmark and pass it only arguments
+that benchmark's parser accepts."""
 from __future__ import annotations
 
 import importlib

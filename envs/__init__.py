@@ -65,9 +65,8 @@ def brax_names() -> list[str]:
 
 
 def _unknown(name: str) -> EnvError:
-    known = names() + brax_names()
-    near = difflib.get_close_matches(name, known, n=2) or [k for k in known if k == BRAX + name]
-    near = near or difflib.get_close_matches(BRAX + name.removeprefix(BRAX), brax_names(), n=1)
+    near = (difflib.get_close_matches(name, names() + brax_names(), n=2)
+            or difflib.get_close_matches(BRAX + name.removeprefix(BRAX), brax_names(), n=1))
     hint = f" (did you mean {' or '.join(map(repr, near))}?)" if near else ""
     brax = ", ".join(n.removeprefix(BRAX) for n in brax_names())
     return EnvError(f"unknown env {name!r}{hint}; known envs: {', '.join(names())}; brax's as brax:NAME: {brax}")

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 
 from smm_jax import config as config_lib
 from smm_jax.density import histogram
@@ -26,6 +25,7 @@ from smm_jax.density import histogram
 
 @dataclasses.dataclass(frozen=True)
 class EnvSpec:
+    observation_size: int            # read once: a brax PipelineEnv runs a reset to answer it
     episode_length: int
     num_goals: int
     axes: tuple                      # observation axes of q(s|z) and (by default) d(z|s)
@@ -40,7 +40,7 @@ def needs_grid(cfg: config_lib.Config) -> bool:
     """Whether the run's reward reads the histogram: q is the histogram and its coefficient may be
     nonzero (a swept, traced coefficient counts as nonzero), or a count bonus is on."""
     q, bc, c_state = cfg.density, cfg.bonus, cfg.smm.state_entropy_coeff
-    uses_q = not (config_lib._concrete(c_state) and not isinstance(c_state, jax.Array) and c_state == 0.0)
+    uses_q = not (isinstance(c_state, (int, float)) and c_state == 0.0)   # an array may be swept
     return (q.kind == "histogram" and uses_q) or bc.kind == "count" or (bc.kind == "pseudocount"
                                                                          and q.kind == "histogram")
 
@@ -76,4 +76,4 @@ def spec_of(cfg: config_lib.Config, env) -> EnvSpec:
         raise need(f"{what} needs density.bounds: {name} declares no bounds for density axes {list(axes)}; set "
                    "density.axes (observation indices) and density.bounds (one [lo, hi] per axis), e.g. "
                    "--set 'density.axes=[0]' --set 'density.bounds=[[-1,1]]'")
-    return EnvSpec(int(length), int(getattr(env, "num_goals", 0)), axes, grid)
+    return EnvSpec(obs_size, int(length), int(getattr(env, "num_goals", 0)), axes, grid)

@@ -85,18 +85,19 @@ def hall_fractions(counts, env, grid):
     return frac / jnp.maximum(jnp.sum(c), 1e-12)
 
 
-def make_rollout(cfg, env, horizon: int | None = None, actions: str = "sample"):
+def make_rollout(cfg, env, horizon: int | None = None, actions: str = "sample", spec=None):
     """``rollout(params, actor, z, key) -> (obs (E, T, obs), goal (E, T), reward (E, T), alive (E, T))``.
 
     ``params`` is a stack of policy params with a leading axis; episode e acts with
     ``params[actor[e]]`` and skill ``z[e]``; actions are sampled (the stochastic policy whose state
     marginal was trained), or with ``actions="mean"`` the tanh of the policy's mean. ``alive`` is 1 up to and including the step that ends the episode (an env
     that terminates, as ant_star does) and 0 after it, where the scan keeps stepping; the goal is
-    then -1 and the reward 0, so the steps after a termination count nowhere."""
+    then -1 and the reward 0, so the steps after a termination count nowhere. ``spec``: the env's
+    ``EnvSpec`` under ``cfg``, when the caller has it."""
     K = cfg.smm.num_skills
-    spec = spec_of(cfg, env)
+    spec = spec_of(cfg, env) if spec is None else spec
     T = spec.episode_length if horizon is None else horizon
-    sac = make_sac(cfg.sac, env.observation_size, env.action_size, K)
+    sac = make_sac(cfg.sac, spec.observation_size, env.action_size, K)
 
     def one_episode(params, z, key):
         k_reset, k_act = jax.random.split(key)
@@ -131,7 +132,7 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
     K, H, E = cfg.smm.num_skills, cfg.smm.history_size, episodes
     spec = spec_of(cfg, env)
     grid, num_goals = spec.grid, spec.num_goals
-    rollout = make_rollout(cfg, env, horizon)
+    rollout = make_rollout(cfg, env, horizon, spec=spec)
     names = groups(K)
     p_star = None if grid is None else target_distribution(cfg, env, grid)
 

@@ -101,10 +101,10 @@ def make_train(cfg: config_lib.Config, env=None):
             f"epochs), or nothing is learned; got {t.learning_starts} (at least one batch, {warm} steps)")
     N, K, U, B, H = t.num_envs, c.num_skills, t.updates_per_vector_step, t.batch_size, c.history_size
     spec = spec_of(cfg, env)
-    obs_size, act_size, num_goals, grid = env.observation_size, env.action_size, spec.num_goals, spec.grid
+    obs_size, act_size, num_goals, grid = spec.observation_size, env.action_size, spec.num_goals, spec.grid
     log_pz = -jnp.log(float(K))
     E = t.eval_episodes
-    rollout = make_rollout(cfg, env, spec.episode_length, t.eval_actions) if E > 0 else None
+    rollout = make_rollout(cfg, env, actions=t.eval_actions, spec=spec) if E > 0 else None
     wrapped = EpisodeWrapper(env, spec.episode_length, 1)
     v_reset, v_step = jax.vmap(wrapped.reset), jax.vmap(wrapped.step)
     sac = make_sac(cfg.sac, obs_size, act_size, K)

@@ -55,7 +55,8 @@ def measure(env, n, steps, repeats):
             return (s, k), ()
         (s, _), _ = jax.lax.scan(body, (s, key), jnp.arange(steps))
         return s.obs
-    compile_s, best, _ = timed(jax.jit(run), jax.random.PRNGKey(0), repeats=repeats)
+    opts = getattr(env, "compiler_options", None)     # the env's XLA options, as the trainer uses them
+    compile_s, best, _ = timed(jax.jit(run, compiler_options=opts), jax.random.PRNGKey(0), repeats=repeats)
     return {"n": n, "steps": steps, "steps_per_s": n * steps / best, "run_s": best, "compile_s": compile_s}
 
 

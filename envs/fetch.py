@@ -76,6 +76,11 @@ INITIAL_QPOS = {"robot0:slide0": 0.405, "robot0:slide1": 0.48, "robot0:slide2": 
                 "object0:joint": [1.25, 0.53, 0.4, 1.0, 0.0, 0.0, 0.0]}
 GRIPPER_EXTRA_HEIGHT = 0.2
 FINGERS = ("robot0:r_gripper_finger_joint", "robot0:l_gripper_finger_joint")   # gym's order
+# XLA's CPU fusion emitters turn MJX's forward kinematics of this arm (a chain of a dozen bodies)
+# under vmap into loop fusions that recompute the chain for every output element, many times slower
+# than the older emitters; every program holding this env is compiled with them off (EnvSpec's
+# compiler_options). GPU compiles ignore the option.
+COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
 def _is_num(v) -> bool:
@@ -125,6 +130,7 @@ class Fetch(PipelineEnv):
         self.default_episode_length = episode_length
         self.density_axes = (3, 4, 5)
         self.density_bounds = (TABLE_XY_RANGE[0], TABLE_XY_RANGE[1], (TABLE_HEIGHT - 0.05, TABLE_HEIGHT + 0.25))
+        self.compiler_options = dict(COMPILER_OPTIONS)
 
     # ---- model indices and the start state (MuJoCo C, once) ----------------------------------------
 

@@ -23,6 +23,7 @@ import jax
 import numpy as np
 
 from smm_jax import config as config_lib
+from smm_jax.env_spec import spec_of
 from smm_jax.train import make_env, make_train
 
 if TYPE_CHECKING:
@@ -45,10 +46,11 @@ def prepare(cfg: config_lib.Config, variants: Mapping[str, Mapping[str, float]],
     env = make_env(cfg)
     keys = jax.random.split(jax.random.key(seed), seeds)
     swept = sorted(set().union(*[set(v) for v in variants.values()]))
+    opts = {"compiler_options": spec_of(cfg, env).compiler_options}   # the env's XLA options, if any
     if len(labels) == 1:
         one = config_lib.override(cfg, dict(variants[labels[0]]))
         train = make_train(one, env)
-        fn = jax.jit(lambda k: jax.tree.map(lambda x: x[None], jax.vmap(lambda kk: train(kk)[1])(k)))
+        fn = jax.jit(lambda k: jax.tree.map(lambda x: x[None], jax.vmap(lambda kk: train(kk)[1])(k)), **opts)
         arg = keys
     else:
         for lab in labels:   # each variant as a concrete config first: clear messages, static checks
@@ -59,7 +61,7 @@ def prepare(cfg: config_lib.Config, variants: Mapping[str, Mapping[str, float]],
         def per_variant(c):
             return jax.vmap(lambda k: make_train(c, env)(k)[1])(keys)
 
-        fn = jax.jit(jax.vmap(per_variant))
+        fn = jax.jit(jax.vmap(per_variant), **opts)
         arg = stacked
     t0 = time.perf_counter()
     compiled = fn.lower(arg).compile()

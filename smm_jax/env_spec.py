@@ -10,7 +10,10 @@ it, else from the config, and checked before anything compiles.
   (lo, hi) per ``env.density_axes``). With ``density.bin_width`` they make the grid of the histogram
   q(s|z) and of the visit counts behind the heatmaps. Without bounds there is no grid: the histogram
   density and the count bonuses need one, and its absence is an error naming the keys to set; the
-  VAE density and SAC run without one (no visit counts, no heatmap).
+  VAE density and SAC run without one (no visit counts, no heatmap);
+* XLA compiler options: ``env.compiler_options`` (absent: none), a dict that every program holding
+  the env is compiled with (``jax.jit(..., compiler_options=train.compiler_options)``), for an env
+  whose physics one of XLA's defaults compiles badly.
 
 Every env of ``envs`` declares all of them; a stock brax env declares none.
 """
@@ -30,6 +33,7 @@ class EnvSpec:
     num_goals: int
     axes: tuple                      # observation axes of q(s|z) and (by default) d(z|s)
     grid: histogram.Grid | None      # None: no bounds, and nothing in the run needs them
+    compiler_options: dict | None = None   # XLA options for the programs that hold the env
 
 
 def _label(env) -> str:
@@ -76,4 +80,6 @@ def spec_of(cfg: config_lib.Config, env) -> EnvSpec:
         raise need(f"{what} needs density.bounds: {name} declares no bounds for density axes {list(axes)}; set "
                    "density.axes (observation indices) and density.bounds (one [lo, hi] per axis), e.g. "
                    "--set 'density.axes=[0]' --set 'density.bounds=[[-1,1]]'")
-    return EnvSpec(obs_size, int(length), int(getattr(env, "num_goals", 0)), axes, grid)
+    options = getattr(env, "compiler_options", None)
+    return EnvSpec(obs_size, int(length), int(getattr(env, "num_goals", 0)), axes, grid,
+                   dict(options) if options else None)

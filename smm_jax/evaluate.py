@@ -189,7 +189,7 @@ def evaluate_seeds(cfg, env, raw: dict, seeds: list[int], episodes: int = 16, se
     import numpy as np  # noqa: PLC0415
 
     ev = make_evaluate(cfg, env, episodes=episodes)
-    run = jax.jit(ev)
+    run = jax.jit(ev, compiler_options=getattr(env, "compiler_options", None))   # the env's XLA options
     policy, history, count = raw["sac"]["policy"], raw.get("history"), raw["history_count"]
     key = jax.random.key(seed)
     per_seed, trajectories = {}, None

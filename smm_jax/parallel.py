@@ -44,9 +44,10 @@ def check_seeds(num_seeds: int, mesh: Mesh) -> None:
         raise ConfigError(f"--seeds must be a multiple of the {n} devices to shard over; got {num_seeds}")
 
 
-def sharded(fn, mesh: Mesh, batch=jax.vmap, donate: bool = False):
+def sharded(fn, mesh: Mesh, batch=jax.vmap, donate: bool = False, compiler_options=None):
     """``jax.jit(batch(fn))`` with inputs and outputs split along the seed axis over ``mesh``
     (``batch``: ``jax.vmap``, or ``smm_jax.train.vmap_epoch`` for the epoch; ``donate``: the
-    input's buffers are reused for the output)."""
+    input's buffers are reused for the output; ``compiler_options``: XLA's, as ``jax.jit``'s)."""
     spec = NamedSharding(mesh, P("seed"))
-    return jax.jit(batch(fn), in_shardings=spec, out_shardings=spec, donate_argnums=0 if donate else ())
+    return jax.jit(batch(fn), in_shardings=spec, out_shardings=spec, donate_argnums=0 if donate else (),
+                   compiler_options=compiler_options)

@@ -33,20 +33,21 @@ class Runner:
         from smm_jax.train import vmap_epoch  # noqa: PLC0415
 
         self.train, self.seeds, self.n = train, list(seeds), len(seeds)
+        opts = {"compiler_options": train.compiler_options}     # the env's XLA options, if any
         if self.n == 1:
             self.keys = jax.random.key(self.seeds[0])
-            self.init = jax.jit(train.init)
-            self.epoch = jax.jit(train.epoch, donate_argnums=0)
+            self.init = jax.jit(train.init, **opts)
+            self.epoch = jax.jit(train.epoch, donate_argnums=0, **opts)
         elif devices is not None:       # the seed axis sharded over a device mesh
             mesh = parallel.seed_mesh(parallel.resolve_devices(devices))
             parallel.check_seeds(self.n, mesh)
             self.keys = jax.vmap(jax.random.key)(jnp.asarray(self.seeds, jnp.uint32))
-            self.init = parallel.sharded(train.init, mesh)
-            self.epoch = parallel.sharded(train.epoch, mesh, batch=vmap_epoch, donate=True)
+            self.init = parallel.sharded(train.init, mesh, **opts)
+            self.epoch = parallel.sharded(train.epoch, mesh, batch=vmap_epoch, donate=True, **opts)
         else:
             self.keys = jax.vmap(jax.random.key)(jnp.asarray(self.seeds, jnp.uint32))
-            self.init = jax.jit(jax.vmap(train.init))
-            self.epoch = jax.jit(vmap_epoch(train.epoch), donate_argnums=0)
+            self.init = jax.jit(jax.vmap(train.init), **opts)
+            self.epoch = jax.jit(vmap_epoch(train.epoch), donate_argnums=0, **opts)
 
     def abstract(self):
         import jax  # noqa: PLC0415

@@ -282,5 +282,5 @@ def make_train(cfg: config_lib.Config, env=None):
         return jax.lax.scan(lambda s, _: epoch(s), ts, None, length=n_epochs)
 
     train.init, train.epoch, train.num_epochs, train.env, train.spec = init, epoch, n_epochs, env, spec
-    train.grid = grid
+    train.grid, train.compiler_options = grid, spec.compiler_options
     return train

@@ -103,3 +103,33 @@ def test_cli_trains_a_brax_env(tmp_path, capsys):
     assert main(["train", "--env", "brax:inverted_pendulum", "--set", "smm.num_skills=2", "--steps", "2000",
                  "--out", str(tmp_path / "bad")]) == 2
     assert "needs density.bounds" in capsys.readouterr().err
+
+
+def test_an_envs_compiler_options_reach_every_program_that_holds_it(monkeypatch):
+    """An env's ``compiler_options`` go to XLA for the trainer's programs (the CLI's Runner, the
+    experiments' engine): an option XLA does not know fails the compile, naming it."""
+    from experiments import engine
+    from smm_jax.runner import Runner
+
+    cfg = override(default_config("two_state", "smm"), {"train.total_env_steps": 64, "train.steps_per_epoch": 32,
+                                                             "train.learning_starts": 32, "train.batch_size": 8})
+    env = envs.make("two_state")
+    assert spec_of(cfg, env).compiler_options is None and make_train(cfg, env).compiler_options is None
+    env.compiler_options = {"xla_no_such_option_here": True}
+    train = make_train(cfg, env)
+    assert train.compiler_options == {"xla_no_such_option_here": True}
+    for seeds in ([0], [0, 1]):
+        runner = Runner(train, seeds)
+        with pytest.raises(Exception, match="xla_no_such_option_here"):
+            runner.init(runner.keys)
+    monkeypatch.setattr(engine, "make_env", lambda cfg: env)
+    with pytest.raises(Exception, match="xla_no_such_option_here"):
+        engine.prepare(cfg, {"SMM": {}}, seeds=1)
+
+
+def test_fetch_compiles_with_the_cpu_fusion_emitters_off():
+    pytest.importorskip("gymnasium_robotics")
+    from envs import fetch
+
+    train = make_train(default_config("fetch", "smm"))
+    assert train.compiler_options == fetch.COMPILER_OPTIONS == {"xla_cpu_use_fusion_emitters": False}

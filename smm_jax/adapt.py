@@ -1,7 +1,9 @@
 """Test-time adaptation of a trained mixture to a new sparse reward (paper section 4, Question 3).
 
-(a) ``pz_posterior``: the p(z) posterior from per-skill success counts (as the released code's
-    update_p_z_prior), so new episodes favour the skills that reached the new goal.
+(a) ``pz_posterior``: the p(z) posterior from per-skill success counts (the released code's
+    ``update_p_z_prior_coeff``), so new episodes favour the skills that reached the new goal;
+    ``make_goal_search`` runs the released code's whole test protocol with it: episodes of the
+    trained mixture, no gradient updates, p(z) updated after every episode.
 (b) ``make_finetune``: fine-tunes a trained agent on the sparse reward of one goal, 1(s in goal g),
     for a number of episodes with SAC's reward only (no state entropy, no discriminator term, no
     bonus), an empty replay buffer and z drawn from the given p(z); returns the episode of the
@@ -13,16 +15,59 @@ import jax
 import jax.numpy as jnp
 
 from smm_jax import config as config_lib
+from smm_jax import history as history_lib
+from smm_jax.evaluate import make_rollout
 from smm_jax.methods import SAC_REWARD
 from smm_jax.train import make_train, tied_state
 
 
-def pz_posterior(successes, trials, prior_logits=None):
-    """log p(z|success) ∝ log p(z) + log E[success rate of z] with a Beta(1, 1) prior per skill."""
+def pz_posterior(successes, trials, prior_logits=None, coeff: float = 1.0):
+    """log p(z | the new task) ∝ log p(z) + log (1 + successes_z) / (coeff + trials_z), the released
+    code's posterior (``update_p_z_prior_coeff`` = ``coeff``; a larger coeff keeps p(z) more uniform)."""
     successes, trials = jnp.asarray(successes, jnp.float32), jnp.asarray(trials, jnp.float32)
     prior = jnp.zeros_like(successes) if prior_logits is None else jnp.asarray(prior_logits)
-    logits = jax.nn.log_softmax(prior) + jnp.log((successes + 1.0) / (trials + 2.0))
+    logits = jax.nn.log_softmax(prior) + jnp.log((successes + 1.0) / (trials + coeff))
     return jax.nn.log_softmax(logits)
+
+
+def make_goal_search(cfg: config_lib.Config, env, episodes: int, coeff: float = 1.0,
+                     on_policy_prob: float = 0.1, spec=None):
+    """``search(trained, key) -> (first_success, hits (episodes,), p_z (episodes, K))``: the released
+    code's test protocol on ``env`` (a goal task: ``metrics["goal"]`` >= 0 inside the goal).
+
+    ``episodes`` episodes one after another, no gradient updates: each draws z from the p(z)
+    posterior of the episodes before it (``pz_posterior`` with ``coeff``) and its actor, with
+    probability ``on_policy_prob`` the trained policy, else one drawn uniformly from the trained
+    state's policy snapshots and the trained policy (the released code's 9 checkpoints + the final
+    one); actions are sampled. An episode succeeds if the goal is entered at any step;
+    ``first_success`` is the 1-based episode of the first success, ``episodes + 1`` if none.
+    ``p_z`` is the p(z) each episode drew from."""
+    K = cfg.smm.num_skills
+    rollout = make_rollout(cfg, env, spec=spec)
+
+    def search(trained, key):
+        policy = trained.sac.policy
+        H = 0 if trained.history is None else jax.tree.leaves(trained.history)[0].shape[0]
+        params = jax.tree.map(lambda p: p[None], policy) if H == 0 else history_lib.stacked(trained.history, policy)
+        filled = jnp.minimum(trained.history_count, H)
+
+        def episode(carry, k):
+            successes, trials = carry
+            kz, kon, ka, kr = jax.random.split(k, 4)
+            logits = pz_posterior(successes, trials, coeff=coeff)
+            z = jax.random.categorical(kz, logits)
+            pick = jax.random.randint(ka, (), 0, filled + 1)          # filled = the trained policy
+            actor = jnp.where(jax.random.bernoulli(kon, on_policy_prob) | (pick == filled), H, pick)
+            _, goal, _, _ = rollout(params, actor[None], z[None], kr)
+            hit = jnp.any(goal >= 0)
+            carry = (successes.at[z].add(hit.astype(jnp.float32)), trials.at[z].add(1.0))
+            return carry, (hit, jnp.exp(logits))
+
+        zeros = jnp.zeros(K, jnp.float32)
+        _, (hits, p_z) = jax.lax.scan(episode, (zeros, zeros), jax.random.split(key, episodes))
+        return first_success(hits, episodes), hits, p_z
+
+    return search
 
 
 def finetune_overrides(cfg: config_lib.Config, episodes: int, num_envs: int, episode_length: int) -> dict:

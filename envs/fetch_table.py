@@ -66,6 +66,8 @@ FINGER_HALF = (0.01, 0.01, 0.02)    # finger box half sizes (x, y thickness, z)
 WORKSPACE = ((-0.35, 0.35), (-0.45, 0.45), (0.0, 0.3))   # gripper target range, relative to its home
 # gripper home: x = y = 0 at the height where the fingers straddle a resting block's centre
 GRIPPER_HOME_Z = BLOCK_REST_Z
+GOAL_INSET = 0.03              # sample_goal: goals this far inside the table's edge
+MIN_GOAL_DIST = 0.1            # sample_goal: goals at least this far from the block's start
 
 
 def _is_num(v) -> bool:
@@ -180,6 +182,14 @@ class FetchTable(KinematicInit, PipelineEnv):
                                (TABLE_Z - 0.05, TABLE_Z + 0.25))
         self._block_noise = float(block_noise)
         self._gripper_start = jnp.asarray(gripper_start, jnp.float32)
+
+    def sample_goal(self, rng: jax.Array) -> jax.Array:
+        """A test goal uniform on the table top (inset by the block's half size and 0.5 cm) at least
+        MIN_GOAL_DIST from the block's start in the centre, at the resting block height."""
+        half = jnp.array(TABLE_HALF) - GOAL_INSET
+        xy = jax.random.uniform(rng, (16, 2), minval=-half, maxval=half)   # the first far enough
+        far = jnp.linalg.norm(xy, axis=-1) >= MIN_GOAL_DIST                 # (all 16 near: p < 1e-15)
+        return jnp.concatenate([xy[jnp.argmax(far)], jnp.array([BLOCK_REST_Z])])
 
     def with_goal(self, goal) -> "FetchTable":
         """A copy with goal position ``goal`` ((3,) array, may be traced); the compiled physics is shared."""

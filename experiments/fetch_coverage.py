@@ -19,7 +19,7 @@ import numpy as np
 from envs.fetch_table import TABLE_HALF
 from experiments import command_line, fetch_goals, figures, report, stats
 from smm_jax import override
-from smm_jax.train import make_train
+from smm_jax.train import make_env, make_train
 
 SEEDS = {"smoke": 1, "paper": 5}
 CELL = 0.05                       # the count baseline's block bin (issue 6)
@@ -37,7 +37,7 @@ def train_blocks(cfg, seeds: int):
 
     keys = jax.random.split(jax.random.key(0), seeds)
     t0 = time.perf_counter()
-    compiled = jax.jit(jax.vmap(one_seed)).lower(keys).compile()
+    compiled = jax.jit(jax.vmap(one_seed), compiler_options=train.compiler_options).lower(keys).compile()
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     block, size = jax.block_until_ready(compiled(keys))
@@ -63,9 +63,9 @@ def main(argv=None):
     args = command_line.parse_args("fetch_coverage", __doc__, argv, SEEDS)
     sc = fetch_goals.SCALES[args.scale]
     epochs = args.epochs or sc["epochs"]
-    base = command_line.with_sets(args, fetch_goals.base_config(sc, epochs))
+    base = command_line.with_sets(args, fetch_goals.base_config(sc, epochs, "fetch_table"))
     methods = command_line.select_groups(args, fetch_goals.methods_of(sc))
-    goals = fetch_goals.sample_goals(sc["goals"])
+    goals = fetch_goals.goals_of(make_env(fetch_goals.goal_config(base)), sc["goals"])
     rep = report.Report(
         args, "Fig. 2c diagnostic: block positions during training on p* (fetch_table)",
         "(Fig. 2c's premise) p*'s goal term is uniform over block positions on the table, so an agent "

@@ -1,16 +1,22 @@
-"""Fig. 2c (section 4, Question 3; App. D.2): fetch_table, goals on the table found by fine-tuning.
+"""Fig. 2c (section 4, Question 3; App. D.2): goals on the table found at test time.
 
-SAC and SMM (K = 4 and 8) are trained on the same p* (log p* = r_goal + r_robot + r_action: the
-block on the table, the gripper near it, small actions). Then, for goals g sampled uniformly on the
-table (away from the block's start in the centre), each trained agent is fine-tuned on the sparse
-reward 1(||s_obj - g|| < eps) alone (the env's ``task="goal"``; no SMM terms, fresh replay buffer,
-z from the uniform p(z), its own reward scale: ``--finetune-reward-scale``, 1 by default, so a
-training scale set with ``--set smm.reward_scale=...`` does not also shrink the goal reward) for a
-number of episodes, and we record the episode in which the block first entered the goal ball.
-``--finetune-updates 0`` leaves the trained policy as it is (no gradient updates): the episodes then
-measure the goals that the exploration policy itself visits. One program per method: train (seeds
-vmapped), then fine-tune every (seed, goal) pair (vmapped; the goal is a traced input through
-``FetchTable.with_goal``).
+SAC and SMM (K = 4 and 8) are trained on the same p* (``--env fetch``, the default: gym's Fetch arm
+with the released code's shaped terms, -20 * 1(block off the table, which ends the episode) + 0.1 *
+1(gripper within 0.1 m of the block) - 0.1 ||a||^2; ``--env fetch_table``: our light two-finger
+gripper with App. D.2's formula). Then, for goals g drawn uniformly on the table (the same goals for
+every method and seed), each trained agent looks for g in a number of episodes and we record the
+episode in which the block first came within the goal's radius (fetch: 0.1 m; fetch_table: 0.05 m).
+
+``--adaptation posterior`` (the released code's test protocol, the default): no gradient updates;
+each episode draws z from the p(z) posterior of the episodes before it (``update_p_z_prior_coeff``
+1) and its actor, with probability 0.1 the trained policy, else one drawn uniformly from the policy
+snapshots taken in training and the trained policy (``--on-policy-prob 1``: the trained policy
+only, the release's test_no_ha). Training keeps 10 snapshots, one every 1/20 of the epochs (the
+release saves one every 50 of its 1000 epochs and draws 9 of them, recent ones more often).
+``--adaptation finetune``: SAC updates on the sparse reward ``--finetune-reward-scale`` *
+1(||s_obj - g|| < radius) alone (no SMM terms, fresh replay buffer, z from the uniform p(z)), with
+``--finetune-updates`` updates per env step. One program per method: train (seeds vmapped), then
+every (seed, goal) pair (vmapped; the goal is a traced input through ``env.with_goal``).
 """
 from __future__ import annotations
 
@@ -21,116 +27,127 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs.fetch_table import BLOCK_REST_Z, TABLE_HALF
-from experiments import command_line, engine, figures, report, stats
+from experiments import command_line, engine, fetch_plots, report, stats
 from smm_jax import adapt, default_config, override
+from smm_jax.env_spec import spec_of
 from smm_jax.methods import SAC_REWARD
 from smm_jax.train import make_env, make_train
 
 SCALES = {
-    "smoke": {"epochs": 2, "num_envs": 8, "steps_per_epoch": 400, "learning_starts": 200, "batch": 32,
-              "hidden": (32, 32), "vae": (32, 8), "updates_per_env_step": 0.125, "goals": 3, "episodes": 4, "skills": (4,),
-              "episode_length": 20},
-    "paper": {"epochs": 250, "num_envs": 8, "steps_per_epoch": 400, "learning_starts": 2000, "batch": 128,
+    "smoke": {"epochs": 2, "num_envs": 8, "steps_per_epoch": 160, "learning_starts": 80, "batch": 32,
+              "hidden": (32, 32), "vae": (32, 8), "updates_per_env_step": 0.125, "goals": 3, "episodes": 4,
+              "skills": (4,), "episode_length": 20},
+    # the release's budget: 1000 epochs of 1000 env steps, 1 update per env step, 50-step episodes
+    "paper": {"epochs": 1000, "num_envs": 10, "steps_per_epoch": 1000, "learning_starts": 1000, "batch": 128,
               "hidden": (300, 300), "vae": (150, 128), "updates_per_env_step": 1.0, "goals": 50, "episodes": 100,
               "skills": (4, 8), "episode_length": 50},
 }
-SEEDS = {"smoke": 1, "paper": 5}
+SEEDS = {"smoke": 1, "paper": 20}
+ENVS = ("fetch", "fetch_table")
+ADAPTATIONS = ("posterior", "finetune")
 SAC = {"smm.num_skills": 1, **SAC_REWARD}
 MARKS = (10, 50, 100)          # "goals found within N episodes" columns
-GOAL_EPS = 0.05
-MIN_GOAL_DIST = 0.1            # goals at least this far from the block's start (the table centre)
-FINETUNE_REWARD_SCALE = 1.0    # the sparse goal reward's scale in fine-tuning, whatever training used
-FINETUNE_UPDATES = 1           # gradient updates per fine-tuning env step (0: the trained policy only acts)
+GOAL_EPS = 0.05                # fetch_table's goal radius (fetch: its distance_threshold, 0.1)
+SNAPSHOTS = 20                 # training takes a policy snapshot every epochs / SNAPSHOTS epochs
+ON_POLICY_PROB = 0.1           # the release's test_ha: the trained policy acts in this share of episodes
+FINETUNE_REWARD_SCALE = 1.0    # finetune: the sparse goal reward's scale, whatever training used
+FINETUNE_UPDATES = 1           # finetune: gradient updates per env step
 RAW = "fetch_goals_raw.npz"    # per-seed results, written next to the table
 
 
-def sample_goals(n: int, seed: int = 0) -> np.ndarray:
-    """(n, 3) goals uniform on the table top (inset by the block's half size), >= MIN_GOAL_DIST from
-    the centre, at the resting block height."""
-    rng = np.random.default_rng(seed)
-    inset = 0.03
-    out = []
-    while len(out) < n:
-        xy = rng.uniform([-TABLE_HALF[0] + inset, -TABLE_HALF[1] + inset],
-                         [TABLE_HALF[0] - inset, TABLE_HALF[1] - inset])
-        if np.hypot(*xy) >= MIN_GOAL_DIST:
-            out.append([xy[0], xy[1], BLOCK_REST_Z])
-    return np.asarray(out, np.float32)
+def goals_of(goal_env, n: int, seed: int = 0) -> np.ndarray:
+    """(n, 3) test goals from the env's ``sample_goal`` (fetch: the release's uniform prior on the
+    table with a 0.1 m margin; fetch_table: uniform, >= 0.1 m from the block's start)."""
+    return np.asarray(jax.vmap(goal_env.sample_goal)(jax.random.split(jax.random.key(seed), n)))
+
+
+def solved_at_start(goal_env, goals: np.ndarray) -> np.ndarray:
+    """(goals,) bool: the block's start is already inside the goal."""
+    start = lambda g: goal_env.with_goal(g).reset(jax.random.key(0)).metrics["goal"] >= 0  # noqa: E731
+    opts = getattr(goal_env, "compiler_options", None)
+    return np.asarray(jax.jit(jax.vmap(start), compiler_options=opts)(jnp.asarray(goals)))
+
+
+def goal_config(cfg):
+    """The test task of a training config: the env's goal reward (fetch_table: radius GOAL_EPS)."""
+    over = {"env.task": "goal"}
+    if cfg.env.name == "fetch_table":
+        over["env.goal_eps"] = GOAL_EPS
+    return override(cfg, over)
 
 
 def finetune_config(cfg, episodes: int, num_envs: int = 1, reward_scale: float = FINETUNE_REWARD_SCALE,
                     updates: int = FINETUNE_UPDATES):
     """cfg for goal fine-tuning: the env's sparse goal reward alone, times ``reward_scale``, with
-    ``updates`` gradient updates per env step (smm_jax.adapt's overrides, with task="goal" where the
-    star envs set goal_probs)."""
+    ``updates`` gradient updates per env step (smm_jax.adapt's overrides)."""
     over = adapt.finetune_overrides(cfg, episodes, num_envs, make_env(cfg).default_episode_length)
-    return override(cfg, {**over, "env.task": "goal", "env.goal_eps": GOAL_EPS, "smm.reward_scale": reward_scale,
-                          "train.updates_per_env_step": updates,
-                          "density.kind": "histogram"})   # q(s|z) is unused at c_state = 0: skip the VAE
+    return override(goal_config(cfg), {**over, "smm.reward_scale": reward_scale, "train.updates_per_env_step": updates,
+                                       "density.kind": "histogram"})   # q(s|z) is unused at c_state = 0: skip the VAE
 
 
-def make_finetune(cfg, episodes: int, num_envs: int = 1, reward_scale: float = FINETUNE_REWARD_SCALE,
-                  updates: int = FINETUNE_UPDATES):
-    """``finetune(trained, goal_xyz, key) -> (first_success, metrics)``; ``goal_xyz`` may be traced.
+def make_adaptation(cfg, args):
+    """``adapt_to(trained, goal, key) -> (first_success, final p(z) max)`` for ``args.adaptation``;
+    ``goal`` may be traced."""
+    E = SCALES[args.scale]["episodes"]
+    if args.adaptation == "posterior":
+        goal_env = make_env(goal_config(cfg))
+        spec = spec_of(cfg, goal_env)
 
-    As smm_jax.adapt.make_finetune (the same ``graft``), with p(z) uniform; ``first_success`` is
-    the 1-based episode of the first entry into the goal ball, ``episodes + 1`` if never."""
-    ft_cfg = finetune_config(cfg, episodes, num_envs, reward_scale, updates)
+        def adapt_to(trained, goal, key):
+            search = adapt.make_goal_search(cfg, goal_env.with_goal(goal), E, on_policy_prob=args.on_policy_prob,
+                                            spec=spec)
+            first, _, p_z = search(trained, key)
+            return first, p_z[-1].max()
+        return adapt_to
+    ft_cfg = finetune_config(cfg, E, reward_scale=args.finetune_reward_scale, updates=args.finetune_updates)
     base_env = make_env(ft_cfg)
 
-    def finetune(trained, goal, key):
+    def adapt_to(trained, goal, key):
         train = make_train(ft_cfg, base_env.with_goal(goal))
         ts = adapt.graft(train.init(key), trained, jnp.zeros_like(trained.z_logits), key)
         ts, m = jax.lax.scan(lambda s, _: train.epoch(s), ts, None, length=train.num_epochs)
-        return adapt.first_success(m["goal_hits"][:, 0], episodes), m
-
-    finetune.config = ft_cfg
-    return finetune
+        return adapt.first_success(m["goal_hits"][:, 0], E), jnp.exp(ts.z_logits).max()
+    return adapt_to
 
 
-def prepare_method(cfg, goals: np.ndarray, episodes: int, seeds: int,
-                   finetune_reward_scale: float = FINETUNE_REWARD_SCALE,
-                   finetune_updates: int = FINETUNE_UPDATES) -> dict:
-    """Compiles training ``seeds`` agents of ``cfg`` and fine-tuning each on every goal as one
-    program (thread-safe, so methods can compile at once)."""
+def prepare_method(cfg, goals: np.ndarray, args) -> dict:
+    """Compiles training ``args.seeds`` agents of ``cfg`` and the test on every goal as one program
+    (thread-safe, so methods can compile at once)."""
     train = make_train(cfg)
-    finetune = make_finetune(cfg, episodes, reward_scale=finetune_reward_scale, updates=finetune_updates)
+    adapt_to = make_adaptation(cfg, args)
     goals_j = jnp.asarray(goals)
 
     def one_seed(key):
-        k_train, k_ft = jax.random.split(key)
+        k_train, k_test = jax.random.split(key)
         ts, m = train(k_train)
-        first, _ = jax.vmap(lambda g, k: finetune(ts, g, k))(goals_j, jax.random.split(k_ft, len(goals)))
-        return first, m["r_env"], m["obs_mean"]
+        first, pz = jax.vmap(lambda g, k: adapt_to(ts, g, k))(goals_j, jax.random.split(k_test, len(goals)))
+        return first, pz, m["r_env"]
 
-    keys = jax.random.split(jax.random.key(0), seeds)
+    keys = jax.random.split(jax.random.key(0), args.seeds)
     t0 = time.perf_counter()
-    compiled = jax.jit(jax.vmap(one_seed)).lower(keys).compile()
-    return {"compiled": compiled, "keys": keys, "compile_s": time.perf_counter() - t0, "cfg": cfg,
-            "goals": len(goals), "episodes": episodes}
+    compiled = jax.jit(jax.vmap(one_seed), compiler_options=train.compiler_options).lower(keys).compile()
+    return {"compiled": compiled, "keys": keys, "compile_s": time.perf_counter() - t0, "cfg": cfg}
 
 
-def execute_method(p: dict, log) -> dict:
+def execute_method(p: dict, goals: int, episodes: int, log) -> dict:
     t0 = time.perf_counter()
-    first, r_env, obs_mean = jax.tree.map(np.asarray, jax.block_until_ready(p["compiled"](p["keys"])))
+    first, pz, r_env = jax.tree.map(np.asarray, jax.block_until_ready(p["compiled"](p["keys"])))
     run_s = time.perf_counter() - t0
     log(f"  compile {p['compile_s']:.1f} s, run {run_s:.1f} s")
-    cfg = p["cfg"]
-    T = cfg.env.kwargs().get("episode_length", 50)
-    steps = cfg.train.total_env_steps + p["goals"] * p["episodes"] * T
-    return {"first": first, "r_env": r_env, "obs_mean": obs_mean, "compile_s": p["compile_s"], "run_s": run_s,
-            "env_steps": steps}
+    T = p["cfg"].env.kwargs()["episode_length"]
+    return {"first": first, "pz_max": pz, "r_env": r_env, "compile_s": p["compile_s"], "run_s": run_s,
+            "env_steps": p["cfg"].train.total_env_steps + goals * episodes * T}
 
 
-def base_config(sc: dict, epochs: int):
+def base_config(sc: dict, epochs: int, env: str = "fetch"):
     """The training config of a scale (before a method's overrides)."""
     h = list(sc["hidden"])
-    return override(default_config("fetch_table", "smm"), {
+    return override(default_config(env, "smm"), {
         "env.episode_length": sc["episode_length"],
         "train.num_envs": sc["num_envs"], "train.steps_per_epoch": sc["steps_per_epoch"],
         "train.total_env_steps": sc["steps_per_epoch"] * epochs, "train.learning_starts": sc["learning_starts"],
         "train.batch_size": sc["batch"], "train.updates_per_env_step": sc["updates_per_env_step"],
+        "smm.history_every_epochs": max(1, epochs // SNAPSHOTS),
         "sac.hidden": h, "smm.disc_hidden": h, "density.vae_hidden": sc["vae"][0], "density.vae_code": sc["vae"][1]})
 
 
@@ -139,67 +156,82 @@ def methods_of(sc: dict) -> dict:
     return {"SAC": SAC, **{f"SMM K={k}": {"smm.num_skills": k} for k in sc["skills"]}}
 
 
-def main(argv=None):
+def parse(argv):
     def extra(p):
+        p.add_argument("--env", choices=ENVS, default="fetch", help="fetch: gym's Fetch arm (default); "
+                       "fetch_table: the light two-finger gripper")
+        p.add_argument("--adaptation", choices=ADAPTATIONS, default="posterior",
+                       help="posterior: the released test protocol, no updates (default); finetune: SAC updates")
+        p.add_argument("--on-policy-prob", type=float, default=ON_POLICY_PROB, metavar="P",
+                       help="posterior: share of episodes the trained policy acts in, the rest a snapshot "
+                            "(default %(default)g; 1: the trained policy only)")
         p.add_argument("--finetune-reward-scale", type=float, default=FINETUNE_REWARD_SCALE, metavar="S",
-                       help="scale of the sparse goal reward in fine-tuning (default %(default)g), apart from "
-                            "training's smm.reward_scale")
+                       help="finetune: scale of the sparse goal reward (default %(default)g)")
         p.add_argument("--finetune-updates", type=int, default=FINETUNE_UPDATES, metavar="U",
-                       help="gradient updates per fine-tuning env step (default %(default)s; 0: no updates, "
-                            "the trained policy only acts, so the episodes count goals it visits)")
+                       help="finetune: gradient updates per env step (default %(default)s)")
 
     args = command_line.parse_args("fetch_goals", __doc__, argv, SEEDS, extra)
+    if not 0.0 <= args.on_policy_prob <= 1.0:
+        args.parser.error(f"--on-policy-prob must be in [0, 1]; got {args.on_policy_prob:g}")
     if not args.finetune_reward_scale > 0:
         args.parser.error(f"--finetune-reward-scale must be > 0; got {args.finetune_reward_scale:g}")
     if args.finetune_updates < 0:
         args.parser.error(f"--finetune-updates must be >= 0; got {args.finetune_updates}")
+    return args
+
+
+def main(argv=None):
+    args = parse(argv)
     sc = SCALES[args.scale]
     epochs = args.epochs or sc["epochs"]
-    h = list(sc["hidden"])
-    base = command_line.with_sets(args, base_config(sc, epochs))
+    base = command_line.with_sets(args, base_config(sc, epochs, args.env))
     methods = command_line.select_groups(args, methods_of(sc))
-    goals = sample_goals(sc["goals"])
+    goal_env = make_env(goal_config(base))
+    goals = goals_of(goal_env, sc["goals"])
+    at_start = solved_at_start(goal_env, goals)
     E = sc["episodes"]
-    acting = " (the trained policy only acts)" if args.finetune_updates == 0 else ""
+    radius = GOAL_EPS if args.env == "fetch_table" else goal_env.distance_threshold
     marks = [m for m in MARKS if m <= E] or [E]
+    test = (f"the released test protocol: {E} episodes, no updates, z from the p(z) posterior (coeff 1), the "
+            f"trained policy in {args.on_policy_prob:g} of the episodes, else a snapshot or it"
+            if args.adaptation == "posterior" else
+            f"fine-tuning on {args.finetune_reward_scale:g} * 1(||block - g|| < {radius:g}) for {E} episodes, 1 env, "
+            f"{args.finetune_updates} update(s) per step")
     rep = report.Report(
-        args, "Fig. 2c: fetch_table, fraction of goals found vs fine-tuning episodes",
+        args, f"Fig. 2c: {args.env}, fraction of goals found vs test episodes",
         "SMM explores the table and finds most goals quickly; SAC, trained on the same p*, fails to find "
         "over 70% of them within 100 episodes.",
-        f"fetch_table (two-finger gripper, 5 cm block, table top {2 * TABLE_HALF[0]:g} x {2 * TABLE_HALF[1]:g} m), "
-        f"{sc['episode_length']}-step episodes; training: {epochs} epochs of {sc['steps_per_epoch']} env steps "
-        f"({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets {h}, VAE density on the block xyz "
-        f"{list(sc['vae'])}, reward scale {base.smm.reward_scale:g}); then for each of {len(goals)} goals "
-        f"(uniform on the table, >= {MIN_GOAL_DIST} m from the start, fixed across methods and seeds) "
-        f"fine-tuning on {args.finetune_reward_scale:g} * 1(||block - g|| < {GOAL_EPS}) for {E} episodes with 1 env "
-        f"and {args.finetune_updates} update(s) per step{acting}; 'found at N' = "
-        f"fraction of (seed, goal) pairs whose block entered the goal ball within N episodes.")
+        f"{args.env}, {sc['episode_length']}-step episodes; training: {epochs} epochs of {sc['steps_per_epoch']} "
+        f"env steps ({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets {list(sc['hidden'])}, "
+        f"VAE density on the block xyz {list(sc['vae'])}, reward scale {base.smm.reward_scale:g}); then for each of "
+        f"{len(goals)} goals (uniform on the table, fixed across methods and seeds; {at_start.mean():.0%} already "
+        f"within {radius:g} m of the block's start) {test}; 'found at N' = fraction of (seed, goal) pairs whose "
+        f"block came within {radius:g} m of the goal within N episodes.")
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     results = {}
 
     def write(partial):
-        header = ["method"] + [f"found ≤ {m} ep [95% CI]" for m in marks] + ["mean r_env, last epoch", "seeds"]
+        header = (["method"] + [f"found ≤ {m} ep [95% CI]" for m in marks]
+                  + ["max p(z) after the test", "mean r_env, last epoch", "seeds"])
         rep.write(header, table_rows(results, marks), partial=partial, notes=[
-            f"found = block centre within {GOAL_EPS} m of the goal at any step; a goal not found counts as "
-            f"> {E} episodes (the budget)",
-            "r_env: the env's log p* per step (r_goal + r_robot + r_action) in training's last epoch",
+            f"found = block centre within {radius:g} m of the goal at any step; a goal not found counts as "
+            f"> {E} episodes (the budget); {int(at_start.sum())} of {len(goals)} goals hold at the start",
+            "max p(z): the largest skill probability after the last test episode (1/K: unmoved), mean over pairs",
+            "r_env: the env's p* reward per step in training's last epoch",
             "intervals: bootstrap over seeds of the per-seed fraction of goals found (one seed: no interval)",
-            f"env steps count training and fine-tuning ({len(goals)} goals x {E} episodes per seed)",
-            f"plots: {rep.png.name} (found vs episodes), fetch_goals_scatter.png (goals coloured by "
-            "episodes to find)",
-            f"per-seed results: {RAW} (per method: first = episode of first success, (seeds, goals); "
-            "r_env, (seeds, epochs)), from which a table of runs made apart can be merged"])
+            f"env steps count training and the test ({len(goals)} goals x {E} episodes per seed)",
+            f"plots: {rep.png.name} (found vs episodes), fetch_goals_scatter.png (goals coloured by episodes to find)",
+            f"per-seed results: {RAW} (per method: first = episode of first success, (seeds, goals); r_env, "
+            "(seeds, epochs)), from which a table of runs made apart can be merged"])
         if results:
-            plot(results, goals, E, args)
+            fetch_plots.plot(results, goals, E, args)
             save_raw(results, args.out / RAW)
 
-    compiled = engine.compiled_in_order(
-        list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, E, args.seeds,
-                                   args.finetune_reward_scale, args.finetune_updates),
-        args.compile_workers)
+    compiled = engine.compiled_in_order(list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, args),
+                                 args.compile_workers)
     for lab, p in compiled:
         log(f"fetch_goals: {lab}")
-        r = execute_method(p, log)
+        r = execute_method(p, len(goals), E, log)
         del p
         results[lab] = r
         rep.compile_s += r["compile_s"]
@@ -213,55 +245,30 @@ def main(argv=None):
 
 def table_rows(results: dict, marks) -> list:
     """One row per method: fraction of goals found within each mark (episodes) with its bootstrap
-    interval over seeds, the last epoch's mean r_env, and the number of seeds."""
+    interval over seeds, the mean final max p(z), the last epoch's mean r_env, and the seeds."""
     rows = []
     for lab, r in results.items():
         per_seed = [(r["first"] <= m).mean(1) for m in marks]        # (seeds,) fractions
         cells = [stats.fmt_ci(*stats.bootstrap_ci(p), digits=2) for p in per_seed]
-        rows.append([lab] + cells + [f"{np.mean(r['r_env'][:, -1]):.2f}", r["first"].shape[0]])
+        pz = f"{np.mean(r['pz_max']):.2f}" if "pz_max" in r else "-"
+        rows.append([lab] + cells + [pz, f"{np.mean(r['r_env'][:, -1]):.2f}", r["first"].shape[0]])
     return rows
 
 
 def save_raw(results: dict, path) -> None:
-    """The per-seed arrays of every method, as ``LABEL/first`` and ``LABEL/r_env`` in one .npz."""
-    np.savez(path, **{f"{lab}/{k}": np.asarray(r[k]) for lab, r in results.items() for k in ("first", "r_env")})
+    """The per-seed arrays of every method, as ``LABEL/first``, ``LABEL/pz_max``, ``LABEL/r_env`` in one .npz."""
+    np.savez(path, **{f"{lab}/{k}": np.asarray(r[k]) for lab, r in results.items()
+                      for k in ("first", "pz_max", "r_env")})
 
 
 def load_raw(path) -> dict:
-    """``save_raw``'s file back as {label: {"first": ..., "r_env": ...}} (methods in saved order)."""
+    """``save_raw``'s file back as {label: {"first": ..., "pz_max": ..., "r_env": ...}} (saved order)."""
     out = {}
     with np.load(path) as f:
         for key in f.files:
             lab, k = key.rsplit("/", 1)
             out.setdefault(lab, {})[k] = f[key]
     return out
-
-
-def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
-    fig, (ax,) = figures.figure()
-    x = np.arange(0, episodes + 1)
-    for lab, r in results.items():
-        frac = (r["first"][..., None] <= x).mean(1)     # (seeds, episodes + 1)
-        figures.band(ax, x, frac, lab)
-    ax.set_xlabel("fine-tuning episodes")
-    ax.set_ylabel("fraction of goals found")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=8)
-    figures.save(fig, args.out / "fetch_goals.png", f"fetch_table goals ({args.scale} scale, {args.seeds} seeds)")
-
-    fig, axes = figures.figure(ncols=len(results), width=3.2, height=3.6)
-    for ax, (lab, r) in zip(axes, results.items()):
-        ep = np.minimum(r["first"], episodes + 1).mean(0)  # mean over seeds, never = budget + 1
-        sc = ax.scatter(goals[:, 0], goals[:, 1], c=ep, cmap="coolwarm", vmin=0, vmax=episodes + 1, s=25)
-        ax.add_patch(__import__("matplotlib.patches", fromlist=["Rectangle"]).Rectangle(
-            (-TABLE_HALF[0], -TABLE_HALF[1]), 2 * TABLE_HALF[0], 2 * TABLE_HALF[1], fill=False, color="0.5"))
-        ax.plot([0], [0], "k+")
-        ax.set_aspect("equal")
-        ax.set_title(lab, fontsize=9)
-        ax.set_xlabel("goal x")
-    axes[0].set_ylabel("goal y")
-    fig.colorbar(sc, ax=axes[-1], fraction=0.05, pad=0.04, label=f"episodes to find (> {episodes}: never)")
-    figures.save(fig, args.out / "fetch_goals_scatter.png")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@
 #
 #   bash experiments/run_all_gpu.sh [OUT_DIR]      (default: $OUT if set, else experiments/results)
 #   NAMES="two_state ant" bash experiments/run_all_gpu.sh    (a subset)
+#   NAMES=fetch_goals ARGS="--groups 'SMM K=4'" bash experiments/run_all_gpu.sh   (options for every script)
 #
 # They run at the same time: their cost is mostly XLA compilation (CPU, single-threaded per
 # program; 3 compile threads each on a 16-core host) and latency-bound small kernels (8-50 envs x
@@ -21,10 +22,11 @@ mkdir -p "$OUT_DIR"
 export XLA_PYTHON_CLIENT_PREALLOCATE=false   # the processes share one GPU's memory
 "$PY" -c 'import jax; print("devices:", jax.devices())'
 read -r -a NAMES <<< "${NAMES:-two_state hall_length num_halls ablation ant fetch_goals}"
+eval "EXTRA=(${ARGS:-})"   # ARGS: more options for every script, with shell quoting ("--groups 'SMM K=4'")
 pids=()
 for name in "${NAMES[@]}"; do
   timeout --kill-after=10 "$LIMIT" "$PY" -m "experiments.$name" --scale paper --compile-workers 3 \
-    --out "$OUT_DIR" >"$OUT_DIR/$name.log" 2>&1 &
+    --out "$OUT_DIR" "${EXTRA[@]}" >"$OUT_DIR/$name.log" 2>&1 &
   pids+=($!)
 done
 status=0

@@ -169,3 +169,21 @@ def test_random_episodes_mostly_keep_the_block_on_the_table(rollouts):
     obs, _, done = rollouts
     kept = (done[3:] == 0).all(1)
     assert kept.mean() >= 0.8, kept
+
+
+@pytest.mark.slow
+def test_fig2c_smoke_on_fetch_with_the_released_test_protocol(tmp_path):
+    """experiments.fetch_goals' defaults: the fetch env, trained, then the posterior search (no
+    updates) on goals from the release's prior; the table, plots and per-seed arrays are written."""
+    from experiments import fetch_goals
+
+    md = fetch_goals.main(["--scale", "smoke", "--groups", "SMM K=4", "--out", str(tmp_path)]).read_text()
+    assert "PARTIAL" not in md and "| SMM K=4 |" in md and "the released test protocol" in md
+    raw = fetch_goals.load_raw(tmp_path / fetch_goals.RAW)
+    first, pz = raw["SMM K=4"]["first"], raw["SMM K=4"]["pz_max"]
+    E = fetch_goals.SCALES["smoke"]["episodes"]
+    assert first.shape == pz.shape == (1, fetch_goals.SCALES["smoke"]["goals"])
+    assert ((first >= 1) & (first <= E + 1)).all()
+    assert ((pz >= 0.25 - 1e-6) & (pz <= 1.0)).all()      # a distribution over K = 4 skills
+    for png in ("fetch_goals.png", "fetch_goals_scatter.png"):
+        assert (tmp_path / png).stat().st_size > 1000

@@ -128,7 +128,8 @@ def test_jit_vmap_and_traced_goals():
 def test_fig2c_smoke_experiment(tmp_path):
     from experiments import fetch_goals
 
-    md = fetch_goals.main(["--scale", "smoke", "--groups", "SMM K=4", "--out", str(tmp_path)]).read_text()
+    md = fetch_goals.main(["--scale", "smoke", "--env", "fetch_table", "--adaptation", "finetune",
+                           "--groups", "SMM K=4", "--out", str(tmp_path)]).read_text()
     assert "PARTIAL" not in md
     assert "| SMM K=4 |" in md and "| SAC |" not in md
     assert "found ≤ 4 ep" in md
@@ -144,7 +145,7 @@ def test_fig2c_finetuning_has_its_own_reward_scale_and_updates(capsys):
     from experiments import fetch_goals
     from smm_jax import override
 
-    cfg = override(fetch_goals.base_config(fetch_goals.SCALES["smoke"], 1), {"smm.reward_scale": 0.1})
+    cfg = override(fetch_goals.base_config(fetch_goals.SCALES["smoke"], 1, "fetch_table"), {"smm.reward_scale": 0.1})
     ft = fetch_goals.finetune_config(cfg, episodes=2)
     assert cfg.smm.reward_scale == 0.1 and ft.smm.reward_scale == fetch_goals.FINETUNE_REWARD_SCALE == 1.0
     assert ft.env.kwargs()["task"] == "goal" and ft.smm.state_entropy_coeff == 0.0
@@ -181,5 +182,5 @@ def test_fig2c_coverage_smoke_experiment(tmp_path):
 
     md = fetch_coverage.main(["--scale", "smoke", "--groups", "SAC", "--out", str(tmp_path)]).read_text()
     assert "PARTIAL" not in md and "| SAC |" in md and "goals reached in training" in md
-    assert "steps: the 800 transitions per seed" in md          # 2 epochs x 400 env steps, all kept
+    assert "steps: the 320 transitions per seed" in md          # 2 epochs x 160 env steps, all kept
     assert (tmp_path / "fetch_coverage.png").stat().st_size > 1000

@@ -12,9 +12,9 @@ takes it and runs it fast; the arm keeps its real kinematics and inertias (every
     remain are the model's;
   * the solver's ``iterations`` / ``ls_iterations`` (the model: Newton 100 / 50) are options, 20 / 20 by
     default (the solver stops once converged, so the cap costs little). Known issue: under ``vmap`` the
-    resting block creeps on the table (float32; 5-8 mm in 50 steps, the same at 4 / 8 and 20 / 20
-    iterations); unbatched at 20 / 20 it stays within 0.1 mm; MuJoCo C (float64) holds it. Cause open.
-    Likewise the gripper sags ~6 mm in 50 zero-action steps in MJX (the mocap follows the body), not in C;
+    resting block creeps by millimetres on the table over an episode (float32; unbatched it holds, as
+    in MuJoCo C), and the gripper sags by millimetres in MJX (not in C); cause open, numbers in
+    docs/protocol.md (Fetch section);
   * nothing else: the mocap weld, the fingers' position servos (kp 30000, ctrlrange 0..0.2), the
     timestep 0.002 s and Euler integration are the model's.
 """

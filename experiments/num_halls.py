@@ -15,7 +15,9 @@ from smm_jax import override
 SCALES = {
     "smoke": {"halls": (3,), "epochs": 8, "hidden": (64, 64), "ks": (2,), "hall_length": 5.0,
               "updates_per_env_step": 0.25},
-    "paper": {"halls": (3, 5, 8), "epochs": 100, "hidden": (300, 300), "ks": (2, 4, 8), "hall_length": 10.0},
+    # hall length 30, not the release's 10: at 10 random actions enter a goal in a fifth of the
+    # episodes, so every method visits every goal (docs/protocol.md, Fig. 2b)
+    "paper": {"halls": (3, 5, 8), "epochs": 100, "hidden": (300, 300), "ks": (2, 4, 8), "hall_length": 30.0},
 }
 SEEDS = {"smoke": 2, "paper": 20}
 
@@ -28,8 +30,16 @@ def groups(ks):
 
 
 def main(argv=None):
-    args = command_line.parse_args("num_halls", __doc__, argv, SEEDS)
+    def extra(p):
+        p.add_argument("--hall-length", type=float, default=None, metavar="L",
+                       help="length of every hall (default: the scale's, smoke 5, paper 30; the release's 10); a --set "
+                            "env.hall_length would be overridden by each setting's own")
+
+    args = command_line.parse_args("num_halls", __doc__, argv, SEEDS, extra)
     scale = SCALES[args.scale]
+    hall_length = scale["hall_length"] if args.hall_length is None else args.hall_length
+    if not hall_length > 0:
+        args.parser.error(f"--hall-length must be > 0; got {hall_length:g}")
     epochs = args.epochs or scale["epochs"]
     xs = command_line.settings(args, scale["halls"])
     base = command_line.with_sets(args, base_config(scale, epochs))
@@ -37,7 +47,7 @@ def main(argv=None):
         args, "Fig. 2b: fraction of hallway goals visited during training vs number of halls (point_star)",
         "SAC rarely visits more than 20% of the goals, SMM consistently about 60%, and mixtures of "
         "policies visit more goals (5 seeds, 50% CIs in the paper).",
-        f"point_star, uniform goal_probs (p* on every hall's goal), hall length {scale['hall_length']:g}, "
+        f"point_star, uniform goal_probs (p* on every hall's goal), hall length {hall_length:g}, "
         f"halls {list(xs)}, {epochs} epochs of 1000 env steps per run ({base.train.num_envs} envs, "
         f"{base.train.updates_per_env_step:g} updates per env step, nets {list(base.sac.hidden)}, reward scale "
         f"{base.smm.reward_scale:g}); K > 1: latent-conditional coefficient 10. A goal counts as visited "
@@ -66,7 +76,7 @@ def main(argv=None):
 
     def build(x, static):
         return override(base, {"env.num_halls": int(x), "env.goal_probs": [1.0 / x] * x,
-                               "env.hall_length": scale["hall_length"], **static})
+                               "env.hall_length": hall_length, **static})
 
     def summarize(m, cfg):
         visited = (m["goal_hits"].sum(1) > 0)               # (seeds, goals)

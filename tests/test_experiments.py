@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 WORKERS = [["hall_length", "ablation"], ["ant", "two_state", "num_halls"]]
 ARGS = {"hall_length": ["--groups", "K=1", "icm", "--epochs", "4"],
         "ablation": ["--groups", "K=4, no action entropy", "K=1", "--epochs", "4"],
-        "num_halls": ["--groups", "K=2", "--epochs", "4"], "two_state": ["--epochs", "5"], "ant": []}
+        "num_halls": ["--groups", "K=2", "--epochs", "4", "--hall-length", "7"], "two_state": ["--epochs", "5"], "ant": []}
 
 # name -> (table header start, [(method, setting) rows expected at smoke scale])
 EXPECTED = {
@@ -83,6 +83,12 @@ def test_smoke_run_writes_a_table_and_a_plot(smoke_runs, name):
     png = out / f"{name}.png"
     assert png.stat().st_size > 1000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_num_halls_runs_at_the_hall_length_asked(smoke_runs):
+    """--hall-length sets every setting's hall length (a --set env.hall_length would be overridden)."""
+    out, _ = smoke_runs
+    assert "hall length 7, halls [3]" in (out / "num_halls.md").read_text()
 
 
 def test_merge_recomputes_split_tables_and_refuses_a_cell_in_two_runs(smoke_runs, tmp_path):

@@ -94,8 +94,10 @@ def _is_int(v, lo) -> bool:
 class Fetch(PipelineEnv):
     """gym's Fetch arm, block and table in MJX, with the released SMM rewards; see the module docstring."""
 
-    # as fetch_table's: the VAE density on the block xyz, 8 envs x 50-step episodes per epoch
+    # the VAE density on the block xyz (density_axes, which also make the visit-count grid); d(z|s)
+    # on the whole observation, as the release's discriminator; 8 envs x 50-step episodes per epoch
     DEFAULTS = {"density.kind": "vae", "density.bin_width": 0.05, "smm.reward_scale": 1.0,
+                "smm.disc_axes": tuple(range(25)),
                 "train.num_envs": 8, "train.steps_per_epoch": 400, "train.total_env_steps": 100_000}
 
     def __init__(self, task: str = "explore", reward: str = "released", goal=TEST_GOAL,

@@ -127,9 +127,12 @@ def test_an_envs_compiler_options_reach_every_program_that_holds_it(monkeypatch)
         engine.prepare(cfg, {"SMM": {}}, seeds=1)
 
 
-def test_fetch_compiles_with_the_cpu_fusion_emitters_off():
+def test_fetch_compiles_with_the_cpu_fusion_emitters_off_and_d_sees_the_whole_observation():
     pytest.importorskip("gymnasium_robotics")
     from envs import fetch
 
-    train = make_train(default_config("fetch", "smm"))
+    cfg = default_config("fetch", "smm")
+    train = make_train(cfg)
     assert train.compiler_options == fetch.COMPILER_OPTIONS == {"xla_cpu_use_fusion_emitters": False}
+    # q(s|z) and the visit counts on the block xyz, d(z|s) on the whole observation (the release's)
+    assert train.spec.axes == (3, 4, 5) and cfg.smm.disc_axes == tuple(range(25))

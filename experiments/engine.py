@@ -23,7 +23,6 @@ import jax
 import numpy as np
 
 from smm_jax import config as config_lib
-from smm_jax.env_spec import spec_of
 from smm_jax.train import make_env, make_train
 
 if TYPE_CHECKING:
@@ -46,15 +45,14 @@ def prepare(cfg: config_lib.Config, variants: Mapping[str, Mapping[str, float]],
     env = make_env(cfg)
     keys = jax.random.split(jax.random.key(seed), seeds)
     swept = sorted(set().union(*[set(v) for v in variants.values()]))
-    opts = {"compiler_options": spec_of(cfg, env).compiler_options}   # the env's XLA options, if any
+    # each variant as a concrete config first: clear messages, static checks
+    trains = [make_train(config_lib.override(cfg, dict(variants[lab])), env) for lab in labels]
+    opts = {"compiler_options": trains[0].compiler_options}   # the env's XLA options, if any
     if len(labels) == 1:
-        one = config_lib.override(cfg, dict(variants[labels[0]]))
-        train = make_train(one, env)
+        train = trains[0]
         fn = jax.jit(lambda k: jax.tree.map(lambda x: x[None], jax.vmap(lambda kk: train(kk)[1])(k)), **opts)
         arg = keys
     else:
-        for lab in labels:   # each variant as a concrete config first: clear messages, static checks
-            make_train(config_lib.override(cfg, dict(variants[lab])), env)
         stacked = config_lib.stack(cfg, {k: [variants[lab].get(k, _get(cfg, k)) for lab in labels]
                                          for k in swept})
 

@@ -85,12 +85,12 @@ def finetune_config(cfg, episodes: int, num_envs: int = 1, reward_scale: float =
                                        "density.kind": "histogram"})   # q(s|z) is unused at c_state = 0: skip the VAE
 
 
-def make_adaptation(cfg, args):
+def make_adaptation(cfg, args, goal_env):
     """``adapt_to(trained, goal, key) -> (first_success, final p(z) max)`` for ``args.adaptation``;
-    ``goal`` may be traced."""
+    ``goal`` may be traced. ``goal_env``: ``make_env(goal_config(cfg))``, built once for all methods
+    (they differ in SAC and SMM settings, not in the env)."""
     E = SCALES[args.scale]["episodes"]
     if args.adaptation == "posterior":
-        goal_env = make_env(goal_config(cfg))
         spec = spec_of(cfg, goal_env)
 
         def adapt_to(trained, goal, key):
@@ -100,21 +100,20 @@ def make_adaptation(cfg, args):
             return first, p_z[-1].max()
         return adapt_to
     ft_cfg = finetune_config(cfg, E, reward_scale=args.finetune_reward_scale, updates=args.finetune_updates)
-    base_env = make_env(ft_cfg)
 
     def adapt_to(trained, goal, key):
-        train = make_train(ft_cfg, base_env.with_goal(goal))
+        train = make_train(ft_cfg, goal_env.with_goal(goal))
         ts = adapt.graft(train.init(key), trained, jnp.zeros_like(trained.z_logits), key)
         ts, m = jax.lax.scan(lambda s, _: train.epoch(s), ts, None, length=train.num_epochs)
         return adapt.first_success(m["goal_hits"][:, 0], E), jnp.exp(ts.z_logits).max()
     return adapt_to
 
 
-def prepare_method(cfg, goals: np.ndarray, args) -> dict:
+def prepare_method(cfg, goals: np.ndarray, args, goal_env) -> dict:
     """Compiles training ``args.seeds`` agents of ``cfg`` and the test on every goal as one program
     (thread-safe, so methods can compile at once)."""
     train = make_train(cfg)
-    adapt_to = make_adaptation(cfg, args)
+    adapt_to = make_adaptation(cfg, args, goal_env)
     goals_j = jnp.asarray(goals)
 
     def one_seed(key):
@@ -227,8 +226,9 @@ def main(argv=None):
             fetch_plots.plot(results, goals, E, args)
             save_raw(results, args.out / RAW)
 
-    compiled = engine.compiled_in_order(list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, args),
-                                 args.compile_workers)
+    compiled = engine.compiled_in_order(
+        list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, args, goal_env),
+        args.compile_workers)
     for lab, p in compiled:
         log(f"fetch_goals: {lab}")
         r = execute_method(p, len(goals), E, log)

@@ -34,7 +34,8 @@ goal (1.1287, 0.4677, 0.42); ``sample_goal(key)`` draws one uniformly on the tab
 traced). num_goals = 1, metrics["goal"] = 0 while inside the threshold, else -1.
 
 density_axes = the block xyz (3, 4, 5); density_bounds = the release's table xy range, z from 5 cm
-below the table top to 25 cm above it.
+below the table top to 25 cm above it: the grid of the visit counts, heatmaps and count baseline
+(the release's count bins the block xyz). q(s|z) and d(z|s) see the whole observation (DEFAULTS).
 """
 from __future__ import annotations
 
@@ -94,10 +95,10 @@ def _is_int(v, lo) -> bool:
 class Fetch(PipelineEnv):
     """gym's Fetch arm, block and table in MJX, with the released SMM rewards; see the module docstring."""
 
-    # the VAE density on the block xyz (density_axes, which also make the visit-count grid); d(z|s)
-    # on the whole observation, as the release's discriminator; 8 envs x 50-step episodes per epoch
+    # q(s|z) (the VAE) and d(z|s) on the whole observation, as released; the visit-count grid and the
+    # count baseline on the block xyz (density_axes); 8 envs x 50-step episodes per epoch
     DEFAULTS = {"density.kind": "vae", "density.bin_width": 0.05, "smm.reward_scale": 1.0,
-                "smm.disc_axes": tuple(range(25)),
+                "density.axes": tuple(range(25)), "smm.disc_axes": tuple(range(25)),
                 "train.num_envs": 8, "train.steps_per_epoch": 400, "train.total_env_steps": 100_000}
 
     def __init__(self, task: str = "explore", reward: str = "released", goal=TEST_GOAL,

@@ -1,22 +1,23 @@
 """Fig. 2c diagnostic: where does the block go while each method trains on p*?
 
-Trains the agents of ``fetch_goals`` (same scale, config and seed keys, so the same agents it
-fine-tunes) and reads every block position the replay buffer holds (the buffer keeps all of
-training at these budgets). Reports, per method: how far the block moved from its start (share
-of steps beyond 5 / 10 / 20 cm, the largest distance), the share of the table's 5 cm cells the
-block entered, and the share of fetch_goals' goals whose 5 cm ball the block entered at least once
-during training -- the goals that fine-tuning could find by replaying what training already did.
-Plot: the block's xy visits on the table, pooled over seeds, one panel per method.
+Trains the agents of ``fetch_goals`` (same scale, env, config and seed keys, so the same agents it
+tests) and reads every block position the replay buffer holds (the buffer keeps all of training
+at these budgets). Reports, per method: how far the block moved from its start (share of steps
+beyond 5 / 10 / 20 cm, the largest distance), the share of the table's 5 cm cells the block
+entered, and the share of fetch_goals' goals whose ball (fetch: 0.1 m, fetch_table: 0.05 m) the
+block entered at least once during training -- goals that training itself already solved once.
+``--env fetch`` (default) or ``fetch_table``, as fetch_goals. Plot: the block's xy visits on the
+table, pooled over seeds, one panel per method.
 """
 from __future__ import annotations
 
 import sys
 import time
+from typing import NamedTuple
 
 import jax
 import numpy as np
 
-from envs.fetch_table import TABLE_HALF
 from experiments import command_line, fetch_goals, figures, report, stats
 from smm_jax import override
 from smm_jax.train import make_env, make_train
@@ -24,6 +25,7 @@ from smm_jax.train import make_env, make_train
 SEEDS = {"smoke": 1, "paper": 5}
 CELL = 0.05                       # the count baseline's block bin (issue 6)
 MOVED = (0.05, 0.10, 0.20)        # "block moved more than" thresholds, metres
+GOALS = fetch_goals.SCALES["paper"]["goals"]   # every scale: checking goals costs nothing here
 
 
 def train_blocks(cfg, seeds: int):
@@ -46,35 +48,58 @@ def train_blocks(cfg, seeds: int):
     return block[:, : int(size.min())], compile_s, run_s
 
 
-def coverage(block: np.ndarray, goals: np.ndarray) -> dict:
+class Table(NamedTuple):
+    """The block's start (x, y), the table top's (lo, hi) in x and in y, and the goal radius."""
+    start: tuple
+    x: tuple
+    y: tuple
+    radius: float
+
+
+def table_of(goal_env) -> Table:
+    """Where the block starts and where the table is, from the env (its density bounds are the top)."""
+    start = np.asarray(jax.jit(goal_env.reset, compiler_options=getattr(goal_env, "compiler_options", None))(
+        jax.random.key(0)).obs)[3:5]
+    (x, y) = goal_env.density_bounds[:2]
+    radius = fetch_goals.GOAL_EPS if goal_env.__class__.__name__ == "FetchTable" else goal_env.distance_threshold
+    return Table(tuple(map(float, start)), tuple(x), tuple(y), float(radius))
+
+
+def coverage(block: np.ndarray, goals: np.ndarray, table: Table) -> dict:
     """Per-seed coverage numbers from (seeds, T, 3) block positions."""
-    d = np.linalg.norm(block[..., :2], axis=-1)                  # from the start (the table centre)
-    nx, ny = round(2 * TABLE_HALF[0] / CELL), round(2 * TABLE_HALF[1] / CELL)
-    ix = np.clip(((block[..., 0] + TABLE_HALF[0]) / CELL).astype(int), 0, nx - 1)
-    iy = np.clip(((block[..., 1] + TABLE_HALF[1]) / CELL).astype(int), 0, ny - 1)
-    on = (np.abs(block[..., 0]) <= TABLE_HALF[0]) & (np.abs(block[..., 1]) <= TABLE_HALF[1])
+    d = np.linalg.norm(block[..., :2] - np.asarray(table.start), axis=-1)
+    nx, ny = round((table.x[1] - table.x[0]) / CELL), round((table.y[1] - table.y[0]) / CELL)
+    ix = np.clip(((block[..., 0] - table.x[0]) / CELL).astype(int), 0, nx - 1)
+    iy = np.clip(((block[..., 1] - table.y[0]) / CELL).astype(int), 0, ny - 1)
+    on = ((block[..., 0] >= table.x[0]) & (block[..., 0] <= table.x[1])
+          & (block[..., 1] >= table.y[0]) & (block[..., 1] <= table.y[1]))
     cells = np.array([len(set(zip(ix[s][on[s]], iy[s][on[s]]))) / (nx * ny) for s in range(len(block))])
-    hit = np.stack([(np.linalg.norm(block - g, axis=-1) < fetch_goals.GOAL_EPS).any(-1) for g in goals], -1)
+    hit = np.stack([(np.linalg.norm(block - g, axis=-1) < table.radius).any(-1) for g in goals], -1)
     return {"moved": {t: (d > t).mean(-1) for t in MOVED}, "max": d.max(-1), "cells": cells,
             "goals": hit.mean(-1), "steps": block.shape[1]}
 
 
 def main(argv=None):
-    args = command_line.parse_args("fetch_coverage", __doc__, argv, SEEDS)
+    def extra(p):
+        p.add_argument("--env", choices=fetch_goals.ENVS, default="fetch", help="as fetch_goals")
+
+    args = command_line.parse_args("fetch_coverage", __doc__, argv, SEEDS, extra)
     sc = fetch_goals.SCALES[args.scale]
     epochs = args.epochs or sc["epochs"]
-    base = command_line.with_sets(args, fetch_goals.base_config(sc, epochs, "fetch_table"))
+    base = command_line.with_sets(args, fetch_goals.base_config(sc, epochs, args.env))
     methods = command_line.select_groups(args, fetch_goals.methods_of(sc))
-    goals = fetch_goals.goals_of(make_env(fetch_goals.goal_config(base)), sc["goals"])
+    goal_env = make_env(fetch_goals.goal_config(base))
+    goals, table = fetch_goals.goals_of(goal_env, GOALS), table_of(goal_env)
     rep = report.Report(
-        args, "Fig. 2c diagnostic: block positions during training on p* (fetch_table)",
+        args, f"Fig. 2c diagnostic: block positions during training on p* ({args.env})",
         "(Fig. 2c's premise) p*'s goal term is uniform over block positions on the table, so an agent "
         "that matches it moves the block over the table, and fine-tuning can then find goals anywhere; SMM "
         "finds most goals, SAC on the same p* fails on over 70%.",
-        f"fetch_goals' {args.scale} training ({epochs} epochs of {sc['steps_per_epoch']} env steps, "
-        f"{sc['num_envs']} envs, nets {list(sc['hidden'])}, same seed keys); every block position in the "
-        f"replay buffer; goals: fetch_goals' {len(goals)} goals, 'reached' = block within "
-        f"{fetch_goals.GOAL_EPS} m of the goal at some training step.")
+        f"fetch_goals' {args.scale} training ({epochs} epochs of {base.train.steps_per_epoch} env steps, "
+        f"{base.train.num_envs} envs, nets {list(base.sac.hidden)}, q(s|z) on "
+        f"{fetch_goals.q_input(base, goal_env)}, same seed keys); every block position in the replay buffer; goals: "
+        f"fetch_goals' paper-scale {len(goals)} goals, 'reached' = block within {table.radius:g} m of the goal at some "
+        "training step.")
     header = (["method"] + [f"steps with block > {100 * t:g} cm from start" for t in MOVED]
               + ["largest distance (m)", f"table cells entered ({100 * CELL:g} cm)",
                  "goals reached in training [95% CI]", "seeds"])
@@ -90,16 +115,16 @@ def main(argv=None):
                            stats.fmt_ci(*stats.bootstrap_ci(c["goals"]), digits=2), args.seeds])
         steps = next(iter(results.values()))["cov"]["steps"]      # written after each method: never empty
         rep.write(header, rows, partial=partial, notes=[
-            "columns are means over seeds; the block starts at the table centre",
+            f"columns are means over seeds; the block starts at ({table.start[0]:.3f}, {table.start[1]:.3f})",
             f"steps: the {steps:,} transitions per seed in the buffer (all of training)"])
-        plot(results, rep.png)
+        plot(results, table, rep.png)
 
     for lab in methods:
         cfg = override(base, methods[lab])
         log(f"fetch_coverage: {lab}")
         block, compile_s, run_s = train_blocks(cfg, args.seeds)
         log(f"  compile {compile_s:.1f} s, run {run_s:.1f} s")
-        results[lab] = {"cov": coverage(block, goals), "block": block}
+        results[lab] = {"cov": coverage(block, goals, table), "block": block}
         rep.compile_s += compile_s
         rep.run_s += run_s
         rep.env_steps += args.seeds * cfg.train.total_env_steps
@@ -109,10 +134,10 @@ def main(argv=None):
     return rep.md
 
 
-def plot(results: dict, path) -> None:
+def plot(results: dict, table: Table, path) -> None:
     fig, axes = figures.figure(len(results), width=3.4, height=4.0)
-    ext = (-TABLE_HALF[0], TABLE_HALF[0], -TABLE_HALF[1], TABLE_HALF[1])
-    bins = (round(2 * TABLE_HALF[0] / 0.01), round(2 * TABLE_HALF[1] / 0.01))
+    ext = table.x + table.y
+    bins = (round((table.x[1] - table.x[0]) / 0.01), round((table.y[1] - table.y[0]) / 0.01))
     for ax, (lab, r) in zip(axes, results.items()):
         xy = r["block"][..., :2].reshape(-1, 2)
         h, _, _ = np.histogram2d(xy[:, 0], xy[:, 1], bins=bins, range=[ext[:2], ext[2:]])

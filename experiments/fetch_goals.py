@@ -68,6 +68,14 @@ def solved_at_start(goal_env, goals: np.ndarray) -> np.ndarray:
     return np.asarray(jax.jit(jax.vmap(start), compiler_options=opts)(jnp.asarray(goals)))
 
 
+def q_input(cfg, env) -> str:
+    """What q(s|z) sees under ``cfg``, in words, for the report."""
+    axes = spec_of(cfg, env).axes
+    if axes == tuple(range(env.observation_size)):
+        return "the whole observation"
+    return "the block xyz" if axes == (3, 4, 5) else f"observation axes {list(axes)}"
+
+
 def goal_config(cfg):
     """The test task of a training config: the env's goal reward (fetch_table: radius GOAL_EPS)."""
     over = {"env.task": "goal"}
@@ -202,7 +210,7 @@ def main(argv=None):
         "over 70% of them within 100 episodes.",
         f"{args.env}, {sc['episode_length']}-step episodes; training: {epochs} epochs of {sc['steps_per_epoch']} "
         f"env steps ({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets {list(sc['hidden'])}, "
-        f"VAE density on the block xyz {list(sc['vae'])}, reward scale {base.smm.reward_scale:g}); then for each of "
+        f"VAE density {list(sc['vae'])} on {q_input(base, goal_env)}, reward scale {base.smm.reward_scale:g}); then for each of "
         f"{len(goals)} goals (uniform on the table, fixed across methods and seeds; {at_start.mean():.0%} already "
         f"within {radius:g} m of the block's start) {test}; 'found at N' = fraction of (seed, goal) pairs whose "
         f"block came within {radius:g} m of the goal within N episodes.")

@@ -44,6 +44,7 @@ class SACConfig:
     init_alpha: float = 1.0               # alpha, fixed at this value unless learn_alpha
     alpha_learning_rate: float = 3e-4
     hidden: tuple = static((300, 300))
+    net_init: str = static("rlkit")       # rlkit: the release's init of the policy, Q, V and d(z|s) | flax
     variant: str = static("v1")           # v1: Q + V (released, rlkit) | twin_q: two Q heads, no V
     policy_reg: float = 1e-3              # L2 on the policy's mean and log std (released)
     action_entropy: bool = static(True)   # False: no entropy term at all (Fig. 6a ablation)
@@ -78,7 +79,10 @@ class DensityConfig:
     bin_width: float = static(1.0)                   # histogram bins (also the visitation grid); released 1.0
     count_floor: float = 1.0                         # unseen bins count as this many visits
     vae_hidden: int = static(150)
+    vae_layers: int = static(2)                      # hidden layers of the encoder and of the decoder
     vae_code: int = static(128)
+    vae_z: str = static("reconstruct")               # reconstruct: z one-hot is part of the input (released) | condition
+    vae_sample: bool = static(True)                  # SMM's log q from a sampled code (released) or the mean
     vae_beta: float = 0.5
     vae_learning_rate: float = 1e-2
 

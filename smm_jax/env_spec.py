@@ -4,13 +4,15 @@ it, else from the config, and checked before anything compiles.
 * episode length: ``env.default_episode_length``, else the config's ``env.episode_length``;
 * goals: ``env.num_goals`` (absent: 0, and no ``goal_hits``); an env with goals reports the goal
   region it is in as ``state.metrics["goal"]`` (-1 in none);
-* density axes (what q(s|z) and d(z|s) look at): ``density.axes``, else ``env.density_axes``, else
-  every observation axis;
+* density axes (what q(s|z) and, by default, d(z|s) look at): ``density.axes``, else
+  ``env.density_axes``, else every observation axis;
 * density bounds: ``density.bounds``, else the env's for those axes (``env.density_bounds``, one
   (lo, hi) per ``env.density_axes``). With ``density.bin_width`` they make the grid of the histogram
-  q(s|z) and of the visit counts behind the heatmaps. Without bounds there is no grid: the histogram
-  density and the count bonuses need one, and its absence is an error naming the keys to set; the
-  VAE density and SAC run without one (no visit counts, no heatmap);
+  q(s|z) and of the visit counts behind the heatmaps and the count bonus. A VAE q on axes without
+  bounds (e.g. the whole observation) keeps the env's own grid on ``env.density_axes`` for the visit
+  counts, heatmaps and count bonus. Without any bounds there is no grid: the histogram density and
+  the count bonuses need one, and its absence is an error naming the keys to set; the VAE density
+  and SAC run without one (no visit counts, no heatmap);
 * XLA compiler options: ``env.compiler_options`` (absent: none), a dict that every program holding
   the env is compiled with (``jax.jit(..., compiler_options=train.compiler_options)``), for an env
   whose physics one of XLA's defaults compiles badly.
@@ -32,7 +34,7 @@ class EnvSpec:
     episode_length: int
     num_goals: int
     axes: tuple                      # observation axes of q(s|z) and (by default) d(z|s)
-    grid: histogram.Grid | None      # None: no bounds, and nothing in the run needs them
+    grid: histogram.Grid | None      # visit counts (and the histogram q); None: no bounds, and nothing needs them
     compiler_options: dict | None = None   # XLA options for the programs that hold the env
 
 
@@ -74,6 +76,8 @@ def spec_of(cfg: config_lib.Config, env) -> EnvSpec:
     else:
         bounds = None
     grid = None if bounds is None else histogram.make_grid(axes, bounds, cfg.density.bin_width)
+    if grid is None and cfg.density.kind != "histogram" and env_axes and hasattr(env, "density_bounds"):
+        grid = histogram.make_grid(env_axes, env.density_bounds, cfg.density.bin_width)   # visits only
     if grid is None and needs_grid(cfg):
         bonus = cfg.bonus.kind in ("count", "pseudocount")
         what = f"bonus.kind={cfg.bonus.kind}" if bonus else "density.kind=histogram"

@@ -18,7 +18,7 @@ the mixture fictitious play averages (paper, App. A). For each group:
   * ``entropy``: entropy (nats) of the visited-state histogram on the grid (the "state entropy of
     visited xy" for the star mazes, whose grid is xy);
   * ``episode_return``: mean env return of an episode;
-  * ``xy``: (episodes, T, 2) the first two density axes of each step, for drawing trajectories;
+  * ``xy``: (episodes, T, 2) the first two grid axes (else density axes) of each step, for drawing trajectories;
   * star mazes also: ``hall_visits`` (fraction of visits in the centre and in each hall),
     ``tv_to_target`` and ``kl_to_target`` (total variation and KL(visits || p*) on the grid).
 """
@@ -160,7 +160,7 @@ def make_evaluate(cfg, env, episodes: int = 16, horizon: int | None = None):
             coverage = jnp.mean(entered.astype(jnp.float32), axis=1)
         else:
             coverage = jnp.zeros((G, 0))
-        xy_axes = jnp.asarray(spec.axes[:2])
+        xy_axes = jnp.asarray((spec.axes if grid is None else grid.axes)[:2])
         out = {}
         for g, name in enumerate(names):
             extra = {}

@@ -65,9 +65,9 @@ class SAC(NamedTuple):
 def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
     """``c`` is a SACConfig; returns the networks and the pure init / update / act functions."""
     v1 = c.variant == "v1"
-    policy = Policy(tuple(c.hidden), action_size)
-    Q = QEnsemble(tuple(c.hidden), 1 if v1 else 2)   # Q and V: the critic (q is the density q(s|z))
-    V = MLP(tuple(c.hidden), 1)
+    policy = Policy(tuple(c.hidden), action_size, c.net_init)
+    Q = QEnsemble(tuple(c.hidden), 1 if v1 else 2, c.net_init)   # Q and V: the critic (q is the density q(s|z))
+    V = MLP(tuple(c.hidden), 1, c.net_init)
     policy_opt = optax.adam(c.learning_rate)
     critic_opt = optax.adam(c.learning_rate)   # Adam is elementwise: one optimizer over Q and V is two
     alpha_opt = optax.adam(c.alpha_learning_rate)

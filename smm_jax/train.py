@@ -112,7 +112,7 @@ def make_train(cfg: config_lib.Config, env=None):
     bonus = make_bonus(cfg, obs_size, act_size)
     if K > 1:
         disc = make_discriminator(c.disc_hidden, K, c.disc_learning_rate,
-                                  spec.axes if c.disc_axes is None else c.disc_axes)
+                                  spec.axes if c.disc_axes is None else c.disc_axes, cfg.sac.net_init)
         fit_d, init_d = disc.fit, disc.init
     else:   # one skill: log d(z|s) = 0
         init_d = lambda key: None  # noqa: E731

@@ -6,9 +6,12 @@ import jax
 import numpy as np
 
 from smm_jax.methods import METHODS
+from smm_jax.networks import INITS
 
 BONUSES = ("none", "count", "pseudocount", "icm")
 DENSITIES = ("histogram", "vae")
+VAE_Z_MODES = ("reconstruct", "condition")
+
 HISTORY_SAMPLING = ("uniform", "exponential", "last")
 WARMUP_ACTIONS = ("policy", "uniform")
 REWARD_STATES = ("s", "s2")
@@ -50,12 +53,18 @@ def validate(cfg):
          f"<= train.buffer_capacity={t.buffer_capacity} (got {t.batch_size})")
     need(q.kind in DENSITIES, "density.kind", "one of " + ", ".join(DENSITIES))
     need(s.variant in SAC_VARIANTS, "sac.variant", "one of " + ", ".join(SAC_VARIANTS))
+    need(s.net_init in INITS, "sac.net_init", "one of " + ", ".join(INITS))
     need(t.eval_episodes >= 0, "train.eval_episodes", f"an integer >= 0 (got {t.eval_episodes})")
     need(t.eval_actions in EVAL_ACTIONS, "train.eval_actions", "one of " + ", ".join(EVAL_ACTIONS))
     need(t.warmup_actions in WARMUP_ACTIONS, "train.warmup_actions", "one of " + ", ".join(WARMUP_ACTIONS))
     need(d.reward_state in REWARD_STATES, "smm.reward_state", "one of " + ", ".join(REWARD_STATES))
     need(cfg.bonus.kind in BONUSES, "bonus.kind", "one of " + ", ".join(BONUSES))
     need(q.bin_width > 0, "density.bin_width", f"> 0 (got {q.bin_width})")
+    need(q.vae_z in VAE_Z_MODES, "density.vae_z", "one of " + ", ".join(VAE_Z_MODES))
+    need(isinstance(q.vae_sample, bool), "density.vae_sample", f"true or false (got {q.vae_sample!r})")
+    for name in ("vae_layers", "vae_hidden", "vae_code"):
+        v = getattr(q, name)
+        need(isinstance(v, int) and not isinstance(v, bool) and v >= 1, f"density.{name}", f"an integer >= 1 (got {v!r})")
     if q.axes is not None:
         need(len(q.axes) >= 1 and all(isinstance(a, int) and not isinstance(a, bool) and a >= 0 for a in q.axes),
              "density.axes", f"a list of observation indices >= 0 (got {list(q.axes)})")

@@ -1,6 +1,7 @@
-"""smm_jax/density: the histogram's log q(s|z) against numpy counts."""
+"""smm_jax/density: the histogram's log q(s|z) against numpy counts; the VAE's against its skills' states."""
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from smm_jax.density import histogram
 
@@ -23,3 +24,34 @@ def test_histogram_log_prob_matches_numpy_counts():
     empty = histogram.init(1, grid)
     assert float(histogram.log_prob(empty, jnp.zeros((1, 2)), jnp.zeros(1, jnp.int32), 1.0)[0]) == 0.0
     assert int(histogram.bin_index(grid, jnp.array([5.0, -3.0]))) == int(histogram.bin_index(grid, jnp.array([0.9, 0.1])))
+
+
+def _fit_vae(z_mode, steps=300):
+    """A VAE fit to two skills that visit different points: (its log q, init, log_prob, state)."""
+    import jax
+
+    from smm_jax.density import vae
+
+    init, update, log_prob = vae.make((0, 1), None, 2, 32, 4, 0.5, 1e-2, layers=2, z_mode=z_mode)
+    s = jnp.array([[3.0, 0.0], [0.0, 3.0]] * 32)
+    z = jnp.array([0, 1] * 32)
+    st = init(jax.random.key(0))
+    step = jax.jit(update)
+    for k in jax.random.split(jax.random.key(1), steps):
+        st, m = step(st, s, z, k)
+    return log_prob, st, m
+
+
+@pytest.mark.parametrize("z_mode", ["reconstruct", "condition"])
+def test_vae_log_q_is_higher_for_the_state_its_skill_visits(z_mode):
+    import jax
+
+    log_prob, st, m = _fit_vae(z_mode)
+    own = log_prob(st, jnp.array([[3.0, 0.0], [0.0, 3.0]]), jnp.array([0, 1]))
+    other = log_prob(st, jnp.array([[0.0, 3.0], [3.0, 0.0]]), jnp.array([0, 1]))
+    assert np.all(np.asarray(own) > np.asarray(other) + 0.3), (own, other)
+    # the mean code is deterministic, a sampled code is not (and scores no better on average)
+    np.testing.assert_array_equal(own, log_prob(st, jnp.array([[3.0, 0.0], [0.0, 3.0]]), jnp.array([0, 1])))
+    sampled = log_prob(st, jnp.array([[3.0, 0.0]] * 64), jnp.zeros(64, jnp.int32), jax.random.key(2))
+    assert np.std(np.asarray(sampled)) > 0 and float(jnp.mean(sampled)) <= float(own[0]) + 1e-3
+    assert np.isfinite(float(m["vae_loss"]))

@@ -51,6 +51,19 @@ def test_our_envs_declare_everything_and_stock_brax_envs_take_it_from_the_config
     assert spec_of(vae, pendulum).grid is None   # the VAE needs no bounds
 
 
+def test_a_vae_on_axes_without_bounds_keeps_the_envs_grid_for_the_visit_counts():
+    """q on axes the env has no bounds for (Fetch: the whole observation) still counts visits, and the
+    count bonus bins, on the env's own grid; a histogram q there has no grid and says so."""
+    env = envs.make("point_star")
+    env.density_axes, env.density_bounds = (0,), env.density_bounds[:1]
+    vae = override(default_config("point_star", "smm"), {"density.kind": "vae", "density.axes": (0, 1)})
+    spec = spec_of(vae, env)
+    assert spec.axes == (0, 1) and spec.grid.axes == (0,)
+    assert spec_of(override(vae, {"density.axes": (0,)}), env).grid.axes == (0,)
+    with pytest.raises(ConfigError, match="density.kind=histogram needs density.bounds"):
+        spec_of(override(vae, {"density.kind": "histogram"}), env)
+
+
 @pytest.mark.parametrize("updates, expect", [
     ({}, "declares no episode length.*set env.episode_length"),
     ({"env.episode_length": 100}, "density.kind=histogram needs density.bounds.*set density.axes"),
@@ -134,5 +147,5 @@ def test_fetch_compiles_with_the_cpu_fusion_emitters_off_and_d_sees_the_whole_ob
     cfg = default_config("fetch", "smm")
     train = make_train(cfg)
     assert train.compiler_options == fetch.COMPILER_OPTIONS == {"xla_cpu_use_fusion_emitters": False}
-    # q(s|z) and the visit counts on the block xyz, d(z|s) on the whole observation (the release's)
-    assert train.spec.axes == (3, 4, 5) and cfg.smm.disc_axes == tuple(range(25))
+    # q(s|z) and d(z|s) on the whole observation (the release's), the visit counts on the block xyz
+    assert train.spec.axes == cfg.smm.disc_axes == tuple(range(25)) and train.spec.grid.axes == (3, 4, 5)

@@ -166,7 +166,8 @@ def test_fig2c_coverage_numbers_from_block_positions():
     goals = np.array([[0.1, 0.0, z], [0.0, -0.2, z]], np.float32)
     still = np.zeros((1, 4, 3)) + [0.0, 0.0, z]                      # never moves
     pushed = np.array([[[0.0, 0.0, z], [0.06, 0.0, z], [0.11, 0.0, z], [0.3, 0.3, z]]])  # 4th: off the table
-    c = fetch_coverage.coverage(np.concatenate([still, pushed]), goals)
+    table = fetch_coverage.Table((0.0, 0.0), (-0.25, 0.25), (-0.35, 0.35), 0.05)   # fetch_table's
+    c = fetch_coverage.coverage(np.concatenate([still, pushed]), goals, table)
     np.testing.assert_allclose(c["moved"][0.05], [0.0, 0.75])
     np.testing.assert_allclose(c["moved"][0.10], [0.0, 0.5])
     np.testing.assert_allclose(c["moved"][0.20], [0.0, 0.25])
@@ -180,7 +181,8 @@ def test_fig2c_coverage_numbers_from_block_positions():
 def test_fig2c_coverage_smoke_experiment(tmp_path):
     from experiments import fetch_coverage
 
-    md = fetch_coverage.main(["--scale", "smoke", "--groups", "SAC", "--out", str(tmp_path)]).read_text()
+    md = fetch_coverage.main(["--scale", "smoke", "--env", "fetch_table", "--groups", "SAC",
+                              "--out", str(tmp_path)]).read_text()
     assert "PARTIAL" not in md and "| SAC |" in md and "goals reached in training" in md
     assert "steps: the 320 transitions per seed" in md          # 2 epochs x 160 env steps, all kept
     assert (tmp_path / "fetch_coverage.png").stat().st_size > 1000

@@ -49,3 +49,30 @@ def test_sac_bootstraps_when_not_done_and_no_entropy_mode(variant):
         st, m = upd(st, b, jax.random.key(i))
     assert float(m["alpha"]) == 0.0
     np.testing.assert_allclose(np.asarray(sac.critic_values(st.critic, b.s, b.z, b.a)), 2.0, atol=0.25)
+
+
+def test_the_release_init_makes_the_untrained_policy_state_independent_noise():
+    """rlkit's init (the default): pre-tanh mean about 0 and std about 1 at every state, even far
+    from the origin (the star maze's raw positions); flax's default init instead gives a saturated,
+    nearly deterministic, state-dependent push there (what let untrained policies drift down a hall)."""
+    s = jax.random.uniform(jax.random.key(1), (1000, 2), minval=-40.0, maxval=40.0)
+    z = jnp.ones((1000, 1))
+    stats = {}
+    for init in ("rlkit", "flax"):
+        sac = make_sac(SACConfig(net_init=init), obs_size=2, action_size=2, num_skills=1)
+        st = sac.init(jax.random.key(0))
+        mean, log_std = sac.policy.apply(st.policy, s, z)
+        q = sac.critic_values(st.critic, s, z, jnp.zeros((1000, 2)))
+        stats[init] = (float(jnp.abs(mean).max()), float(jnp.abs(log_std).max()), float(jnp.abs(q).max()))
+    assert stats["rlkit"][0] < 0.05 and stats["rlkit"][1] < 0.05 and stats["rlkit"][2] < 0.5, stats
+    assert stats["flax"][0] > 1.0, stats
+    leaves = jax.tree.leaves(make_sac(SACConfig(), 2, 2, 1).init(jax.random.key(0)).policy)
+    assert any(np.allclose(np.asarray(x), 0.1) for x in leaves)      # hidden biases 0.1, as rlkit
+
+
+def test_net_init_rejects_an_unknown_scheme():
+    from smm_jax import default_config, override
+    from smm_jax.config import ConfigError
+
+    with pytest.raises(ConfigError, match="sac.net_init must be one of rlkit, flax"):
+        override(default_config("point_star"), {"sac.net_init": "xavier"})

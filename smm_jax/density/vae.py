@@ -1,10 +1,15 @@
-"""A VAE on (s, one-hot z) as the density q(s|z), as in the released code (used for Fetch).
+"""A VAE as the density q(s|z), as in the released code (used for Fetch).
 
-Encoder and decoder have one hidden layer (150), the code has 128 dims, the KL weight beta is 0.5
-and Adam's step 1e-2. log q(s|z) is approximated by minus the reconstruction error of the mean
-code, a deterministic score (the released code decodes a sampled code for SMM's reward, and mu +
-std for its pseudocount: docs/protocol.md). States are scaled to [-1, 1] by the grid's extent first, when the
-run has a grid (density bounds); without one they go in as they are.
+As released by default: encoder and decoder have ``vae_layers`` = 2 hidden layers of 150, the code
+128 dims, the loss the mean squared error (over batch and dims) plus beta = 0.5 times the KL, Adam's
+step 1e-2; the one-hot z is appended to the state and
+reconstructed with it (``vae_z = "reconstruct"``), and SMM's log q(s|z) is minus the squared
+reconstruction error of a sampled code (``vae_sample``). Options: ``vae_z = "condition"`` feeds z to
+the encoder and the decoder instead and scores only the state; ``vae_sample = false`` scores the
+mean code. The pseudocount bonus's before / after scores always use the mean code, deterministic
+(the release decodes mu + sigma there: docs/protocol.md). States are scaled to [-1, 1] by the
+grid's extent first when the grid is on q's own axes; otherwise (e.g. the whole observation, as
+the release) they go in as they are.
 """
 from __future__ import annotations
 
@@ -17,29 +22,28 @@ from flax import struct
 from smm_jax import optim
 from smm_jax.density.histogram import Grid
 
+def _mlp(x, hidden: int, layers: int, out: int):
+    for _ in range(layers):
+        x = nn.relu(nn.Dense(hidden)(x))
+    return nn.Dense(out)(x)
+
 
 class VAE(nn.Module):
     hidden: int
     code: int
     out: int
+    layers: int = 2
+    condition: bool = False        # z into encoder and decoder (else z is part of x)
 
-    def setup(self):
-        self.enc = nn.Dense(self.hidden)
-        self.enc_out = nn.Dense(2 * self.code)
-        self.dec = nn.Dense(self.hidden)
-        self.dec_out = nn.Dense(self.out)
-
-    def encode(self, x, z):
-        mu, logvar = jnp.split(self.enc_out(nn.relu(self.enc(jnp.concatenate([x, z], -1)))), 2, -1)
-        return mu, jnp.clip(logvar, -10.0, 10.0)
-
-    def decode(self, c, z):
-        return self.dec_out(nn.relu(self.dec(jnp.concatenate([c, z], -1))))
-
-    def __call__(self, x, z, key):
-        mu, logvar = self.encode(x, z)
-        c = mu + jnp.exp(0.5 * logvar) * jax.random.normal(key, mu.shape)
-        return self.decode(c, z), mu, logvar
+    @nn.compact
+    def __call__(self, x, z, eps):
+        """Reconstruction of x from the code mu + exp(logvar / 2) * eps; also (mu, logvar)."""
+        h = jnp.concatenate([x, z], -1) if self.condition else x
+        mu, logvar = jnp.split(_mlp(h, self.hidden, self.layers, 2 * self.code), 2, -1)
+        logvar = jnp.clip(logvar, -10.0, 10.0)
+        c = mu + jnp.exp(0.5 * logvar) * eps
+        c = jnp.concatenate([c, z], -1) if self.condition else c
+        return _mlp(c, self.hidden, self.layers, self.out), mu, logvar
 
 
 @struct.dataclass
@@ -57,32 +61,39 @@ def _scale(axes, grid: Grid | None, s):
     return 2.0 * (x - lo) / span - 1.0
 
 
-def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta, learning_rate):
-    """Returns (init, update, log_prob) for a VAE over observation ``axes`` (scaled by ``grid``)."""
-    net = VAE(hidden, code, len(axes))
+def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta, learning_rate,
+         layers: int = 2, z_mode: str = "reconstruct"):
+    """(init, update, log_prob) of a VAE over observation ``axes`` (scaled by ``grid``).
+    ``log_prob(state, s, z, key=None)``: a sampled code with a key, the mean code without."""
+    condition = z_mode == "condition"
+    width = len(axes) + (0 if condition else num_skills)
+    net = VAE(hidden, code, width, layers, condition)
     opt = optax.adam(learning_rate)
 
+    def inputs(s, z):
+        x, z1 = _scale(axes, grid, s), jax.nn.one_hot(z, num_skills)
+        return (x if condition else jnp.concatenate([x, z1], -1)), z1
+
     def init(key) -> VAEState:
-        x = jnp.zeros((1, len(axes)))
-        z = jnp.zeros((1, num_skills))
-        params = net.init(key, x, z, key)
+        params = net.init(key, jnp.zeros((1, width)), jnp.zeros((1, num_skills)), jnp.zeros((1, code)))
         return VAEState(params, opt.init(params))
 
     def loss(params, x, z1, key):
-        recon, mu, logvar = net.apply(params, x, z1, key)
-        mse = jnp.sum((recon - x) ** 2, -1)
+        recon, mu, logvar = net.apply(params, x, z1, jax.random.normal(key, x.shape[:-1] + (code,)))
+        mse = jnp.mean((recon - x) ** 2)               # over the batch and the dims, as released
         kl = -0.5 * jnp.sum(1 + logvar - mu ** 2 - jnp.exp(logvar), -1)
-        return jnp.mean(mse + beta * kl), jnp.mean(mse)
+        return mse + beta * jnp.mean(kl), mse
 
     def update(st: VAEState, s, z, key):
-        x, z1 = _scale(axes, grid, s), jax.nn.one_hot(z, num_skills)
+        x, z1 = inputs(s, z)
         params, o, l, mse = optim.step(loss, opt, st.params, st.opt, x, z1, key)
         return VAEState(params, o), {"vae_loss": l, "vae_mse": mse}
 
-    def log_prob(st: VAEState, s, z):
-        x, z1 = _scale(axes, grid, s), jax.nn.one_hot(z, num_skills)
-        mu, _ = net.apply(st.params, x, z1, method=VAE.encode)
-        recon = net.apply(st.params, mu, z1, method=VAE.decode)
+    def log_prob(st: VAEState, s, z, key=None):
+        x, z1 = inputs(s, z)
+        shape = x.shape[:-1] + (code,)
+        eps = jnp.zeros(shape) if key is None else jax.random.normal(key, shape)
+        recon, _, _ = net.apply(st.params, x, z1, eps)
         return -jnp.sum((recon - x) ** 2, -1)
 
     return init, update, log_prob

@@ -29,6 +29,9 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
                         "paper: the paper's budget, for one GPU")
     p.add_argument("--seeds", type=int, default=None,
                    help=f"seeds per setting (default: {', '.join(f'{k} {v}' for k, v in default_seeds.items())})")
+    p.add_argument("--first-seed", type=int, default=0, metavar="S",
+                   help="run seeds S .. S + seeds - 1 (default 0): every experiment gives seed i the same "
+                        "key, so a figure's seeds can run in parts and `experiments.merge` joins them")
     p.add_argument("--epochs", type=int, default=None, help="override the scale's epoch budget")
     p.add_argument("--at", type=float, nargs="+", default=None, metavar="X",
                    help="run only these settings (hall lengths; numbers of halls for num_halls) "
@@ -50,6 +53,8 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
         args.seeds = default_seeds[args.scale]
     if args.seeds < 1:
         p.error("--seeds must be >= 1")
+    if args.first_seed < 0:
+        p.error("--first-seed must be >= 0")
     if args.epochs is not None and args.epochs < 1:
         p.error("--epochs must be >= 1")
     try:

@@ -34,8 +34,15 @@ def _get(cfg, key):
     return getattr(getattr(cfg, section), field)
 
 
+def seed_keys(seeds: int, first_seed: int = 0) -> jax.Array:
+    """The keys of seeds ``first_seed`` .. ``first_seed + seeds - 1`` of every experiment's one list
+    (``jax.random.split`` is partitionable: seed i has the same key whatever the list's length), so a
+    figure's seeds can run in parts (``--first-seed``) and merge as if run together."""
+    return jax.random.split(jax.random.key(0), first_seed + seeds)[first_seed:]
+
+
 def prepare(cfg: config_lib.Config, variants: Mapping[str, Mapping[str, float]], seeds: int,
-            seed: int = 0) -> dict:
+            first_seed: int = 0) -> dict:
     """Traces and compiles one group: every variant x seed of one static ``cfg`` as one program.
 
     ``variants``: label -> {dotted key: value} of config *leaves*; a static field raises ConfigError
@@ -43,7 +50,7 @@ def prepare(cfg: config_lib.Config, variants: Mapping[str, Mapping[str, float]],
     """
     labels = list(variants)
     env = make_env(cfg)
-    keys = jax.random.split(jax.random.key(seed), seeds)
+    keys = seed_keys(seeds, first_seed)
     swept = sorted(set().union(*[set(v) for v in variants.values()]))
     # each variant as a concrete config first: clear messages, static checks
     trains = [make_train(config_lib.override(cfg, dict(variants[lab])), env) for lab in labels]
@@ -85,9 +92,9 @@ def execute(p: dict, log: Callable[[str], None] | None = None) -> dict:
 
 
 def run_group(cfg: config_lib.Config, variants: Mapping[str, Mapping[str, float]], seeds: int,
-              seed: int = 0, log: Callable[[str], None] | None = None) -> dict:
+              first_seed: int = 0, log: Callable[[str], None] | None = None) -> dict:
     """``prepare`` then ``execute``: all variants x seeds of one static config as one program."""
-    return execute(prepare(cfg, variants, seeds, seed), log)
+    return execute(prepare(cfg, variants, seeds, first_seed), log)
 
 
 def sweep(rep: Report, xs: Sequence, groups: Mapping[str, tuple[Mapping, Mapping[str, Mapping]]],
@@ -107,7 +114,8 @@ def sweep(rep: Report, xs: Sequence, groups: Mapping[str, tuple[Mapping, Mapping
             if only is None or x in only:
                 jobs.append((x, gname, build(x, static), variants))
     results: dict = {}
-    compiled = compiled_in_order(jobs, lambda job: prepare(job[2], job[3], seeds), workers)
+    first = getattr(rep.args, "first_seed", 0)
+    compiled = compiled_in_order(jobs, lambda job: prepare(job[2], job[3], seeds, first), workers)
     for (x, gname, cfg, variants), p in compiled:
         print(f"{rep.args.name}: x={x} group {gname}", file=sys.stderr, flush=True)
         g = rep.add(execute(p))

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from experiments import command_line, fetch_goals, figures, report, stats
+from experiments import command_line, engine, fetch_goals, figures, report, stats
 from smm_jax import override
 from smm_jax.train import make_env, make_train
 
@@ -28,7 +28,7 @@ MOVED = (0.05, 0.10, 0.20)        # "block moved more than" thresholds, metres
 GOALS = fetch_goals.SCALES["paper"]["goals"]   # every scale: checking goals costs nothing here
 
 
-def train_blocks(cfg, seeds: int):
+def train_blocks(cfg, seeds: int, first_seed: int = 0):
     """(block xyz of every stored transition, (seeds, T, 3); compile s; run s) for ``seeds`` agents
     trained with fetch_goals' keys."""
     train = make_train(cfg)
@@ -37,7 +37,7 @@ def train_blocks(cfg, seeds: int):
         ts, _ = train(jax.random.split(key)[0])          # fetch_goals: k_train, k_ft = split(key)
         return ts.buffer.data["s2"][:, 3:6], ts.buffer.size
 
-    keys = jax.random.split(jax.random.key(0), seeds)
+    keys = engine.seed_keys(seeds, first_seed)
     t0 = time.perf_counter()
     compiled = jax.jit(jax.vmap(one_seed), compiler_options=train.compiler_options).lower(keys).compile()
     compile_s = time.perf_counter() - t0
@@ -122,7 +122,7 @@ def main(argv=None):
     for lab in methods:
         cfg = override(base, methods[lab])
         log(f"fetch_coverage: {lab}")
-        block, compile_s, run_s = train_blocks(cfg, args.seeds)
+        block, compile_s, run_s = train_blocks(cfg, args.seeds, args.first_seed)
         log(f"  compile {compile_s:.1f} s, run {run_s:.1f} s")
         results[lab] = {"cov": coverage(block, goals, table), "block": block}
         rep.compile_s += compile_s

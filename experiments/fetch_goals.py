@@ -130,7 +130,7 @@ def prepare_method(cfg, goals: np.ndarray, args, goal_env) -> dict:
         first, pz = jax.vmap(lambda g, k: adapt_to(ts, g, k))(goals_j, jax.random.split(k_test, len(goals)))
         return first, pz, m["r_env"]
 
-    keys = jax.random.split(jax.random.key(0), args.seeds)
+    keys = engine.seed_keys(args.seeds, args.first_seed)
     t0 = time.perf_counter()
     compiled = jax.jit(jax.vmap(one_seed), compiler_options=train.compiler_options).lower(keys).compile()
     return {"compiled": compiled, "keys": keys, "compile_s": time.perf_counter() - t0, "cfg": cfg}

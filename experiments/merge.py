@@ -6,7 +6,9 @@ A figure run in parts (``--at`` / ``--groups``, e.g. to fit each part in a time 
 table per part; each row keeps its per-seed epochs ("epochs per seed" column), so the merged cells are
 recomputed from the seeds themselves (same bootstrap as a single run), not averaged from summaries.
 The merged file lists every source run's machine, code, command and wall time. A (method, setting)
-cell present in two sources is an error: merging must not silently pick one run over another.
+cell present in two sources joins their seeds when the sources ran disjoint seeds (``--first-seed``:
+seed i has the same key in every run), in seed order; the same seed in two sources is an error:
+merging must not silently pick one run over another.
 ``TABLE::METHOD,METHOD`` takes only those methods' rows of a table, e.g. Fig. 6a's SAC and SMM K=1
 reference rows from a Fig. 2a run (the same program):
 
@@ -67,6 +69,8 @@ def read_table(source) -> dict:
             raise MergeError(f"{path}: no rows of {', '.join(map(repr, missing))}; its methods are "
                              f"{', '.join(dict.fromkeys(repr(r[0]) for r in rows))}")
         rows = [r for r in rows if r[0] in wanted]
+    first = re.search(r"^- seeds per setting: \d+ \(seeds (\d+)-", text, re.M)   # older tables: from seed 0
+    rows = [(*r, int(first[1]) if first else 0) for r in rows]
     budget = re.search(r"counts as (\d+) epochs", text)
     if budget is None:
         raise MergeError(f"{path}: no budget note ('counts as N epochs')")
@@ -118,16 +122,22 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
             if t[key] != first[key]:
                 raise MergeError(f"{t['path']}: {key} {t[key]!r} differs from {first['path']}'s "
                                  f"{first[key]!r}; only runs of the same figure and budget merge")
-    results, source = {}, {}
+    parts_of: dict = {}          # (label, x) -> [(first seed, per-seed epochs, eval epochs, path)]
     for t in tables:
-        for label, x, per_seed, per_seed_eval in t["rows"]:
-            if (label, x) in source:
-                raise MergeError(f"{label!r} at {first['xname']} {x:g} is in both {source[label, x]} "
-                                 f"and {t['path']}; drop it from one run before merging")
-            source[label, x] = t["path"]
-            results.setdefault(label, {})[x] = stats.censored_summary(np.array(per_seed), first["budget"])
-            if per_seed_eval is not None:
-                results[label][x]["eval"] = stats.censored_summary(np.array(per_seed_eval), first["budget"])
+        for label, x, per_seed, per_seed_eval, seed0 in t["rows"]:
+            parts_of.setdefault((label, x), []).append((seed0, per_seed, per_seed_eval, t["path"]))
+    results = {}
+    for (label, x), parts in parts_of.items():
+        parts.sort(key=lambda part: part[0])
+        for (a0, a, _, pa), (b0, _, _, pb) in zip(parts, parts[1:]):
+            if b0 < a0 + len(a):
+                raise MergeError(f"{label!r} at {first['xname']} {x:g}: seeds {b0}-{a0 + len(a) - 1} are in both "
+                                 f"{pa} and {pb}; drop it from one run before merging")
+        per_seed = np.concatenate([np.array(part[1]) for part in parts])
+        results.setdefault(label, {})[x] = stats.censored_summary(per_seed, first["budget"])
+        if all(part[2] is not None for part in parts):
+            ev = np.concatenate([np.array(part[2]) for part in parts])
+            results[label][x]["eval"] = stats.censored_summary(ev, first["budget"])
     xs = sorted({x for by_x in results.values() for x in by_x})
     header, rows = time_to_goal_table(results, xs, first["xname"], first["budget"])
     seeds = sorted({s["n"] for by_x in results.values() for s in by_x.values()})

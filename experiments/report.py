@@ -98,8 +98,9 @@ class Report:
         cache = jax.config.jax_compilation_cache_dir
         if cache:
             parts += [f"- persistent compilation cache on ({cache}): compile times may be cache hits"]
-        parts += [f"- seeds per setting: {a.seeds} (95% intervals: percentile bootstrap over seeds, "
-                  "10k resamples)",
+        first = getattr(a, "first_seed", 0)
+        parts += [f"- seeds per setting: {a.seeds} (seeds {first}-{first + a.seeds - 1}; 95% intervals: "
+                  "percentile bootstrap over seeds, 10k resamples)",
                   f"- env steps: {self.env_steps:,} in total over {self.runs} runs",
                   f"- wall time: {wall:.0f} s (compile {self.compile_s:.0f} s summed over programs, run {self.run_s:.0f} s)",
                   f"- machine: {self.machine}",

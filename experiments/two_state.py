@@ -44,7 +44,7 @@ def main(argv=None):
         f"({cfg.train.num_envs} envs, {cfg.train.updates_per_env_step:g} updates per env step, nets "
         f"{list(cfg.sac.hidden)}), P(A) = fraction of visited states that are A in an epoch "
         f"({cfg.train.steps_per_epoch} steps); 'final' = mean over the last quarter of epochs.")
-    g = rep.add(engine.run_group(cfg, METHODS, args.seeds))
+    g = rep.add(engine.run_group(cfg, METHODS, args.seeds, args.first_seed))
     header = ["method", "final P(A) [95% CI]", "distance from 0.5", "first-epoch P(A)", "seeds"]
     rows, curves = [], {}
     for label, m in g["metrics"].items():

@@ -106,7 +106,7 @@ def test_merge_recomputes_split_tables_and_refuses_a_cell_in_two_runs(smoke_runs
     assert [l for l in merged.splitlines() if l.startswith("| ")] == [lines[i] for i in [rows[0] - 2, *rows]]
     assert merged.count("command: `python -m experiments.hall_length --scale smoke") == 2
     assert (tmp_path / "merged.png").stat().st_size > 1000
-    with pytest.raises(MergeError, match="'(SAC|SMM K=1)' at hall length 5 is in both"):
+    with pytest.raises(MergeError, match="'(SAC|SMM K=1)' at hall length 5: seeds 0-1 are in both"):
         merge([out / "hall_length.md", out / "ablation.md"], tmp_path / "dup.md")
     taken = merge([f"{out / 'hall_length.md'}::SAC,SMM K=1", f"{out / 'ablation.md'}::neither"],
                   tmp_path / "taken.md").read_text()

@@ -11,3 +11,44 @@ def test_paired_censored_counts_never_as_the_budget_and_pairs_seed_by_seed():
     assert paired_censored([0, 0], [0, 0], budget=10)["ties"] == 2
     with pytest.raises(ValueError, match="same seeds"):
         paired_censored([1, 2], [1, 2, 3], budget=10)
+
+
+def _time_to_goal_table(tmp_path, name, first_seed, per_seed, budget=10):
+    """A Fig. 2a table as ``hall_length`` writes it, for seeds first_seed.. with these epochs."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from experiments import report, stats
+    from experiments.hall_length import time_to_goal_table
+
+    args = SimpleNamespace(scale="paper", sets={}, seeds=len(per_seed), first_seed=first_seed, out=tmp_path,
+                           name=name, command=f"python -m experiments.hall_length --first-seed {first_seed}")
+    results = {"SAC": {20.0: stats.censored_summary(np.array(per_seed), budget)}}
+    header, rows = time_to_goal_table(results, [20.0], "hall length", budget)
+    return report.Report(args, "Fig. 2a: a test", "claim", "setup").write(
+        header, rows, notes=[stats.budget_note(budget)])
+
+
+def test_seed_keys_are_one_list_whatever_its_length():
+    import jax
+    import numpy as np
+
+    from experiments.engine import seed_keys
+    np.testing.assert_array_equal(jax.random.key_data(seed_keys(3, first_seed=2)),
+                                  jax.random.key_data(seed_keys(5))[2:])
+
+
+def test_merge_joins_a_cells_disjoint_seeds_in_seed_order_and_refuses_a_seed_twice(tmp_path):
+    from experiments.merge import MergeError, merge
+
+    late = _time_to_goal_table(tmp_path, "late", 2, [5, 7])
+    early = _time_to_goal_table(tmp_path, "early", 0, [3, 0])
+    assert "seeds per setting: 2 (seeds 2-3;" in late.read_text()
+    merged = merge([late, early], tmp_path / "merged.md").read_text()
+    row = next(line for line in merged.splitlines() if line.startswith("| SAC | 20 |"))
+    assert "| 3 0 5 7 |" in row and "| 3/4 |" in row, row
+    assert "seeds per cell: 4" in merged
+    overlap = _time_to_goal_table(tmp_path, "overlap", 1, [4, 4])
+    with pytest.raises(MergeError, match="'SAC' at hall length 20: seeds 1-1 are in both"):
+        merge([early, overlap], tmp_path / "bad.md")

@@ -81,7 +81,7 @@ class DensityConfig:
     vae_hidden: int = static(150)
     vae_layers: int = static(2)                      # hidden layers of the encoder and of the decoder
     vae_code: int = static(128)
-    vae_z: str = static("reconstruct")               # reconstruct: z one-hot is part of the input (released) | condition
+    vae_z: str = static("reconstruct")               # reconstruct: one-hot z in the input (released) | condition
     vae_sample: bool = static(True)                  # SMM's log q from a sampled code (released) or the mean
     vae_beta: float = 0.5
     vae_learning_rate: float = 1e-2

@@ -64,7 +64,8 @@ def validate(cfg):
     need(isinstance(q.vae_sample, bool), "density.vae_sample", f"true or false (got {q.vae_sample!r})")
     for name in ("vae_layers", "vae_hidden", "vae_code"):
         v = getattr(q, name)
-        need(isinstance(v, int) and not isinstance(v, bool) and v >= 1, f"density.{name}", f"an integer >= 1 (got {v!r})")
+        need(isinstance(v, int) and not isinstance(v, bool) and v >= 1, f"density.{name}",
+             f"an integer >= 1 (got {v!r})")
     if q.axes is not None:
         need(len(q.axes) >= 1 and all(isinstance(a, int) and not isinstance(a, bool) and a >= 0 for a in q.axes),
              "density.axes", f"a list of observation indices >= 0 (got {list(q.axes)})")

@@ -55,3 +55,15 @@ def test_vae_log_q_is_higher_for_the_state_its_skill_visits(z_mode):
     sampled = log_prob(st, jnp.array([[3.0, 0.0]] * 64), jnp.zeros(64, jnp.int32), jax.random.key(2))
     assert np.std(np.asarray(sampled)) > 0 and float(jnp.mean(sampled)) <= float(own[0]) + 1e-3
     assert np.isfinite(float(m["vae_loss"]))
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("density.vae_z", "x", "density.vae_z must be one of reconstruct, condition"),
+    ("density.vae_layers", 0, r"density.vae_layers must be an integer >= 1 \(got 0\)"),
+])
+def test_vae_options_are_checked_early(key, value, message):
+    from smm_jax import default_config, override
+    from smm_jax.config import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        override(default_config("point_star"), {key: value})

@@ -21,9 +21,10 @@ class Density(NamedTuple):
 
 def make_density(cfg, spec, num_skills: int) -> Density:
     """q(s|z) of ``cfg.density`` on the env's ``spec`` (``smm_jax.env_spec``). ``fit`` takes the
-    VAE's step on the batch and scores it after the step (a sampled code with ``density.vae_sample``);
-    ``gain`` is (log q before, after) of the mean code, which the pseudocount bonus reads (None for the histogram). Without a grid the histogram scores 0:
-    the reward then does not read q (``env_spec.needs_grid``)."""
+    VAE's step on the batch and scores it after the step (a sampled code with
+    ``density.vae_sample``); ``gain`` is (log q before, after) of the mean code, which the
+    pseudocount bonus reads (None for the histogram). Without a grid the histogram scores 0: the
+    reward then does not read q (``env_spec.needs_grid``)."""
     q = cfg.density
     if q.kind == "vae":
         scale = spec.grid if spec.grid is not None and spec.grid.axes == tuple(spec.axes) else None

@@ -210,7 +210,8 @@ def main(argv=None):
         "over 70% of them within 100 episodes.",
         f"{args.env}, {sc['episode_length']}-step episodes; training: {epochs} epochs of {sc['steps_per_epoch']} "
         f"env steps ({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets {list(sc['hidden'])}, "
-        f"VAE density {list(sc['vae'])} on {q_input(base, goal_env)}, reward scale {base.smm.reward_scale:g}); then for each of "
+        f"VAE density {list(sc['vae'])} on {q_input(base, goal_env)}, reward scale {base.smm.reward_scale:g}); "
+        "then for each of "
         f"{len(goals)} goals (uniform on the table, fixed across methods and seeds; {at_start.mean():.0%} already "
         f"within {radius:g} m of the block's start) {test}; 'found at N' = fraction of (seed, goal) pairs whose "
         f"block came within {radius:g} m of the goal within N episodes.")

@@ -61,8 +61,7 @@ def table_of(goal_env) -> Table:
     start = np.asarray(jax.jit(goal_env.reset, compiler_options=getattr(goal_env, "compiler_options", None))(
         jax.random.key(0)).obs)[3:5]
     (x, y) = goal_env.density_bounds[:2]
-    radius = fetch_goals.GOAL_EPS if goal_env.__class__.__name__ == "FetchTable" else goal_env.distance_threshold
-    return Table(tuple(map(float, start)), tuple(x), tuple(y), float(radius))
+    return Table(tuple(map(float, start)), tuple(x), tuple(y), fetch_goals.goal_radius(goal_env))
 
 
 def coverage(block: np.ndarray, goals: np.ndarray, table: Table) -> dict:

@@ -76,6 +76,12 @@ def q_input(cfg, env) -> str:
     return "the block xyz" if axes == (3, 4, 5) else f"observation axes {list(axes)}"
 
 
+def goal_radius(goal_env) -> float:
+    """How close the block must come to a goal: fetch's distance_threshold, fetch_table's goal_eps."""
+    r = getattr(goal_env, "distance_threshold", None)
+    return float(goal_env.goal_eps if r is None else r)
+
+
 def goal_config(cfg):
     """The test task of a training config: the env's goal reward (fetch_table: radius GOAL_EPS)."""
     over = {"env.task": "goal"}
@@ -197,7 +203,7 @@ def main(argv=None):
     goals = goals_of(goal_env, sc["goals"])
     at_start = solved_at_start(goal_env, goals)
     E = sc["episodes"]
-    radius = GOAL_EPS if args.env == "fetch_table" else goal_env.distance_threshold
+    radius = goal_radius(goal_env)
     marks = [m for m in MARKS if m <= E] or [E]
     test = (f"the released test protocol: {E} episodes, no updates, z from the p(z) posterior (coeff 1), the "
             f"trained policy in {args.on_policy_prob:g} of the episodes, else a snapshot or it"

@@ -2,8 +2,8 @@
 
 As released by default: encoder and decoder have ``vae_layers`` = 2 hidden layers of 150, the code
 128 dims, the loss the mean squared error (over batch and dims) plus beta = 0.5 times the KL, Adam's
-step 1e-2; the one-hot z is appended to the state and
-reconstructed with it (``vae_z = "reconstruct"``), and SMM's log q(s|z) is minus the squared
+step 1e-2; the one-hot z is appended to the state and reconstructed with it (``vae_z =
+"reconstruct"``), and SMM's log q(s|z) is minus the squared
 reconstruction error of a sampled code (``vae_sample``). Options: ``vae_z = "condition"`` feeds z to
 the encoder and the decoder instead and scores only the state; ``vae_sample = false`` scores the
 mean code. The pseudocount bonus's before / after scores always use the mean code, deterministic
@@ -21,6 +21,7 @@ from flax import struct
 
 from smm_jax import optim
 from smm_jax.density.histogram import Grid
+
 
 def _mlp(x, hidden: int, layers: int, out: int):
     for _ in range(layers):

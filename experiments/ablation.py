@@ -12,7 +12,9 @@ from experiments.hall_length import SAC, TARGET_GOAL, base_config, time_to_goal_
 
 SCALES = {
     "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25, "eval_episodes": 4},
-    "paper": {"lengths": (10.0, 20.0), "epochs": 100, "hidden": (300, 300), "eval_episodes": 10},
+    # 20 and 40, not 10: under the released dynamics an untrained policy reaches a 10 m hall's goal
+    # in most seeds (docs/results.md, "The untrained policy"), so 10 measures chance, not exploration.
+    "paper": {"lengths": (20.0, 40.0), "epochs": 100, "hidden": (300, 300), "eval_episodes": 10},
 }
 SEEDS = {"smoke": 2, "paper": 20}
 NO_SE = {"smm.state_entropy_coeff": 0.0}

@@ -51,7 +51,7 @@ def make_bonus(cfg, obs_size: int, action_size: int) -> Bonus:
     bc, q = cfg.bonus, cfg.density
     if bc.kind == "icm":
         icm = make_icm(obs_size, action_size, bc.icm_hidden, bc.icm_embed, bc.icm_learning_rate,
-                       bc.icm_forward_weight)
+                       bc.icm_forward_weight, bc.icm_variant, cfg.sac.net_init)
 
     def init(key):
         return icm.init(key) if bc.kind == "icm" else None

@@ -94,10 +94,11 @@ class BonusConfig:
     coeff: float = 1.0
     pg_scale: float = 1.0                            # pseudocount: c in N = 1/(exp(c/sqrt(n) PG) - 1)
     pg_decay: bool = static(False)                   # pseudocount: scale c/sqrt(n) (True) or c
-    icm_hidden: tuple = static((128, 128))
-    icm_embed: int = static(64)
+    icm_variant: str = static("released")            # released | pathak (smm_jax.icm)
+    icm_hidden: tuple = static((300, 300))           # the released code's net_size for phi and f
+    icm_embed: int = static(300)
     icm_learning_rate: float = 1e-3
-    icm_forward_weight: float = 0.2
+    icm_forward_weight: float = 0.2                  # pathak only: beta
 
 
 @struct.dataclass

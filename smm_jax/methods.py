@@ -9,10 +9,11 @@ SAC_REWARD = {"smm.state_entropy_coeff": 0.0, "smm.latent_conditional_entropy_co
 METHOD_DEFAULTS = {
     "smm": {},
     "sac": {"smm.num_skills": 1, **SAC_REWARD},
-    # the baselines: SAC plus a bonus (the released code used c = 10 for counts)
+    # the baselines: SAC plus a bonus, with the released code's settings (configs/*_manipulation.json):
+    # count c = 10; pseudocount weight 1 with c / sqrt(n) = 1 / sqrt(n) in its pseudo-count; ICM weight 1
     "count": {"smm.num_skills": 1, **SAC_REWARD, "bonus.kind": "count", "bonus.coeff": 10.0},
-    "pseudocount": {"smm.num_skills": 1, **SAC_REWARD, "bonus.kind": "pseudocount", "bonus.coeff": 10.0,
-                    "density.kind": "vae"},
+    "pseudocount": {"smm.num_skills": 1, **SAC_REWARD, "bonus.kind": "pseudocount", "bonus.coeff": 1.0,
+                    "bonus.pg_scale": 1.0, "bonus.pg_decay": True, "density.kind": "vae"},
     "icm": {"smm.num_skills": 1, **SAC_REWARD, "bonus.kind": "icm", "bonus.coeff": 1.0},
 }
 METHODS = tuple(METHOD_DEFAULTS)

@@ -6,6 +6,7 @@ import jax
 import numpy as np
 
 from smm_jax.methods import METHODS
+from smm_jax.icm import VARIANTS as ICM_VARIANTS
 from smm_jax.networks import INITS
 
 BONUSES = ("none", "count", "pseudocount", "icm")
@@ -59,6 +60,7 @@ def validate(cfg):
     need(t.warmup_actions in WARMUP_ACTIONS, "train.warmup_actions", "one of " + ", ".join(WARMUP_ACTIONS))
     need(d.reward_state in REWARD_STATES, "smm.reward_state", "one of " + ", ".join(REWARD_STATES))
     need(cfg.bonus.kind in BONUSES, "bonus.kind", "one of " + ", ".join(BONUSES))
+    need(cfg.bonus.icm_variant in ICM_VARIANTS, "bonus.icm_variant", "one of " + ", ".join(ICM_VARIANTS))
     need(q.bin_width > 0, "density.bin_width", f"> 0 (got {q.bin_width})")
     need(q.vae_z in VAE_Z_MODES, "density.vae_z", "one of " + ", ".join(VAE_Z_MODES))
     need(isinstance(q.vae_sample, bool), "density.vae_sample", f"true or false (got {q.vae_sample!r})")

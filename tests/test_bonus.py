@@ -42,13 +42,19 @@ def test_pseudocount_of_the_histogram_is_the_empirical_count():
     assert float(pseudocount_bonus(jnp.zeros(()), jnp.zeros(()), 1.0)) == 0.0    # no gain, no bonus
 
 
-def test_icm_bonus_decreases_on_repeated_transitions():
-    icm = make_icm(obs_size=3, action_size=2, hidden=(32, 32), embed=8, learning_rate=1e-3, forward_weight=0.2)
-    st = icm.init(jax.random.key(0))
-    k1, k2, k3 = jax.random.split(jax.random.key(1), 3)
+def _transitions():
+    k1, k2 = jax.random.split(jax.random.key(1))
     s = jax.random.normal(k1, (64, 3))
     a = jax.random.uniform(k2, (64, 2), minval=-1, maxval=1)
-    s2 = s + 0.1 * jnp.concatenate([a, a[:, :1]], -1)
+    return s, a, s + 0.1 * jnp.concatenate([a, a[:, :1]], -1)
+
+
+@pytest.mark.parametrize("variant", ["released", "pathak"])
+def test_icm_bonus_decreases_on_repeated_transitions(variant):
+    icm = make_icm(obs_size=3, action_size=2, hidden=(32, 32), embed=8, learning_rate=1e-3, forward_weight=0.2,
+                   variant=variant)
+    st = icm.init(jax.random.key(0))
+    s, a, s2 = _transitions()
     first = float(jnp.mean(icm.bonus(st, s, a, s2)))
     upd = jax.jit(icm.update)
     for _ in range(300):
@@ -56,6 +62,34 @@ def test_icm_bonus_decreases_on_repeated_transitions():
     last = float(jnp.mean(icm.bonus(st, s, a, s2)))
     assert last < 0.5 * first, (first, last)
     assert np.isfinite(float(m["icm_inverse_loss"]))
+
+
+@pytest.mark.parametrize("variant", ["released", "pathak"])
+def test_icm_variants_differ_where_the_release_does(variant):
+    """The release's ICM: a linear inverse model, and the forward loss trains phi; pathak's: an MLP
+    inverse model, and phi sees the forward loss through a stop-gradient."""
+    icm = make_icm(obs_size=3, action_size=2, hidden=(32, 32), embed=8, learning_rate=1e-3, forward_weight=0.2,
+                   variant=variant, init_scheme="rlkit")
+    params = icm.init(jax.random.key(0)).params
+    inverse_layers = params["params"]["inverse_model"]
+    assert len(inverse_layers) == (1 if variant == "released" else 3), list(inverse_layers)
+    grads = jax.grad(lambda p: icm.loss(p, *_transitions())[1][0])(params)   # the forward loss alone
+    phi_grad = max(float(jnp.max(jnp.abs(g))) for g in jax.tree.leaves(grads["params"]["phi"]))
+    assert (phi_grad > 1e-6) if variant == "released" else (phi_grad == 0.0), phi_grad
+
+
+def test_icm_variant_rejects_an_unknown_name():
+    from smm_jax.config import ConfigError
+    with pytest.raises(ConfigError, match="bonus.icm_variant must be one of released, pathak"):
+        override(default_config("point_star", "icm"), {"bonus.icm_variant": "rnd"})
+
+
+def test_baseline_presets_are_the_released_codes():
+    count, pseudo, icm = (default_config("point_star", m).bonus for m in ("count", "pseudocount", "icm"))
+    assert (count.kind, count.coeff) == ("count", 10.0)
+    assert (pseudo.coeff, pseudo.pg_scale, pseudo.pg_decay) == (1.0, 1.0, True)
+    assert (icm.coeff, icm.icm_variant, icm.icm_hidden, icm.icm_embed, icm.icm_learning_rate) == \
+        (1.0, "released", (300, 300), 300, 1e-3)
 
 
 @pytest.mark.parametrize("method", ["count", "pseudocount", "icm"])

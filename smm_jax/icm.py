@@ -36,13 +36,13 @@ class ICMNet(nn.Module):
     init_scheme: str
 
     def setup(self):
-        released = self.variant == "released"
+        self.released = self.variant == "released"
         self.phi = MLP(self.hidden, self.embed, self.init_scheme)
         self.forward_model = MLP(self.hidden, self.embed, self.init_scheme)
-        self.inverse_model = MLP(() if released else self.hidden, self.action_size, self.init_scheme)
+        self.inverse_model = MLP(() if self.released else self.hidden, self.action_size, self.init_scheme)
 
     def __call__(self, s, a, s2):
-        released = self.variant == "released"
+        released = self.released
         e, e2 = self.phi(s), self.phi(s2)
         e2_pred = self.forward_model(jnp.concatenate([e if released else jax.lax.stop_gradient(e), a], -1))
         a_pred = self.inverse_model(jnp.concatenate([e, e2], -1))

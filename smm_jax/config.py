@@ -112,6 +112,7 @@ class TrainConfig:
     learning_starts: int = static(1000)              # env steps before the first update
     warmup_actions: str = static("policy")           # before learning_starts: policy (released) | uniform
     bootstrap_time_limit: bool = static(False)       # False: a time limit ends the return (released)
+    reset: str = static("fresh")                     # fresh: a new reset draw per episode (gym) | first (brax)
     eval_episodes: int = static(0)                   # mixture episodes evaluated after each epoch (0: none)
     eval_actions: str = static("sample")             # evaluation acts by sampling pi (released) | its mean
     seed: int = static(0)

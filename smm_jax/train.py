@@ -52,7 +52,7 @@ from smm_jax.sac import Batch, SACState, make_sac
 @struct.dataclass
 class TrainState:
     env_state: Any           # batched brax State (EpisodeWrapper) of the num_envs envs
-    first_state: Any         # their reset states, swapped in when an episode ends
+    first_state: Any         # train.reset = "first": their first reset states, swapped in when an episode ends
     z: jax.Array             # (N,) skill of each env's episode
     actor: jax.Array         # (N,) policy acting this episode: H = current, else a history slot
     ep_return: jax.Array     # (N,) env return of the running episodes
@@ -68,6 +68,9 @@ class TrainState:
     env_steps: jax.Array
     epoch: jax.Array
     rng: jax.Array
+
+
+RESET_STREAM = 2   # fold_in(rng, RESET_STREAM): the keys of the fresh resets (1: evaluation's)
 
 
 def make_env(cfg: config_lib.Config):
@@ -159,11 +162,18 @@ def make_train(cfg: config_lib.Config, env=None):
         if num_goals > 0:
             goal = nstate.metrics["goal"].astype(jnp.int32)
             metrics["goal_hits"] = jnp.sum(jax.nn.one_hot(goal, num_goals), axis=0)
-        # Auto-reset (as brax's AutoResetWrapper, but the true s' was stored above).
+        # Auto-reset (the true s' was stored above): a new reset draw per finished episode, as gym
+        # resets (its key apart from the run's, so an env whose reset draws nothing runs as with
+        # "first"), or each env's first reset state, as brax's AutoResetWrapper.
+        if t.reset == "fresh":
+            keys = jax.random.split(jax.random.fold_in(ts.rng, RESET_STREAM), N)
+            start = jax.lax.cond(jnp.any(done_b), v_reset, lambda k: ts.env_state, keys)
+        else:
+            start = ts.first_state
         reset = nstate.replace(
             pipeline_state=jax.tree.map(lambda x, y: where_done(done_b, x, y),
-                                        ts.first_state.pipeline_state, nstate.pipeline_state),
-            obs=where_done(done_b, ts.first_state.obs, s2),
+                                        start.pipeline_state, nstate.pipeline_state),
+            obs=where_done(done_b, start.obs, s2),
             done=jnp.zeros_like(done),
             info=dict(nstate.info, steps=jnp.where(done_b, 0.0, nstate.info["steps"])))
         z = jnp.where(done_b, jax.random.categorical(k_z, ts.z_logits, shape=(N,)), ts.z)
@@ -235,7 +245,7 @@ def make_train(cfg: config_lib.Config, env=None):
                    "r_env": jnp.zeros(()), "s2": env_state.obs[0], "done": jnp.zeros(()),
                    "truncation": jnp.zeros(())}
         ts = TrainState(
-            env_state=env_state, first_state=env_state, z=jax.random.randint(k_z, (N,), 0, K),
+            env_state=env_state, first_state=env_state if t.reset == "first" else None, z=jax.random.randint(k_z, (N,), 0, K),
             actor=jnp.full((N,), H, jnp.int32), ep_return=jnp.zeros(N), sac=sac_state, d=init_d(k_d),
             q=density.init(k_q), bonus=bonus.init(k_bonus), z_logits=jnp.zeros(K),
             visits=None if grid is None else histogram.init(K, grid),

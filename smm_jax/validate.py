@@ -18,6 +18,7 @@ WARMUP_ACTIONS = ("policy", "uniform")
 REWARD_STATES = ("s", "s2")
 SAC_VARIANTS = ("v1", "twin_q")
 EVAL_ACTIONS = ("sample", "mean")
+RESETS = ("fresh", "first")
 
 
 class ConfigError(ValueError):
@@ -57,6 +58,7 @@ def validate(cfg):
     need(s.net_init in INITS, "sac.net_init", "one of " + ", ".join(INITS))
     need(t.eval_episodes >= 0, "train.eval_episodes", f"an integer >= 0 (got {t.eval_episodes})")
     need(t.eval_actions in EVAL_ACTIONS, "train.eval_actions", "one of " + ", ".join(EVAL_ACTIONS))
+    need(t.reset in RESETS, "train.reset", "one of " + ", ".join(RESETS))
     need(t.warmup_actions in WARMUP_ACTIONS, "train.warmup_actions", "one of " + ", ".join(WARMUP_ACTIONS))
     need(d.reward_state in REWARD_STATES, "smm.reward_state", "one of " + ", ".join(REWARD_STATES))
     need(cfg.bonus.kind in BONUSES, "bonus.kind", "one of " + ", ".join(BONUSES))

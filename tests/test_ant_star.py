@@ -89,3 +89,21 @@ def test_ant_star_options():
             envs.make("ant_star", **kw)
         msg = str(e.value)
         assert "\n" not in msg and msg.startswith(f"ant_star: option '{field}' must be "), msg
+
+
+@pytest.mark.slow
+def test_ant_episodes_start_from_new_reset_noise_within_a_run():
+    """gym's Ant draws new reset noise at every reset; so does the trainer (train.reset = "fresh"):
+    within one run, each env's episode starts all differ, in joint angles as well as in xy."""
+    from smm_jax import default_config, make_train, override
+
+    cfg = override(default_config("ant_star"), {
+        "env.episode_length": 3, "sac.hidden": (8,), "smm.disc_hidden": (8,), "train.num_envs": 2,
+        "train.total_env_steps": 30, "train.steps_per_epoch": 30, "train.learning_starts": 10,
+        "train.batch_size": 4, "train.updates_per_env_step": 0.0})
+    ts, _ = jax.jit(make_train(cfg))(jax.random.key(0))
+    s = np.asarray(ts.buffer.data["s"]).reshape(15, 2, -1)     # (step, env, obs)
+    starts = s[::3]                                            # 5 episode starts per env
+    for i in range(2):
+        assert len({tuple(np.round(x, 6)) for x in starts[:, i]}) == 5, starts[:, i, :4]
+        assert np.all(np.std(starts[:, i, 7:15], axis=0) > 1e-3)   # the joints' reset noise is redrawn

@@ -240,3 +240,47 @@ def test_evaluation_episodes_leave_the_run_unchanged():
         hits = np.asarray(m["eval_goal_hits"])
         assert hits.shape == (2, 3) and np.all((hits >= 0) & (hits <= 1)) and np.all(np.isfinite(m["eval_return"]))
         assert np.all(np.isclose(hits * 6, np.round(hits * 6)))          # a share of 6 episodes
+
+
+class NoisyStart:
+    """A brax-style env whose reset draws its observation, which no step changes (2-step episodes)."""
+    default_episode_length, num_goals, observation_size, action_size, backend = 2, 0, 2, 1, "none"
+
+    def reset(self, rng):
+        from brax.envs.base import State
+        zero = jax.numpy.zeros(())
+        return State(pipeline_state=None, obs=jax.random.uniform(rng, (2,)), reward=zero, done=zero, metrics={})
+
+    def step(self, state, action):
+        return state
+
+
+@pytest.mark.parametrize("reset", ["fresh", "first"])
+def test_each_episode_starts_from_a_new_reset_draw_or_the_first(reset):
+    """train.reset = "fresh" (default, gym's resets): every episode of an env starts from a new reset
+    draw; "first" (brax's AutoResetWrapper): from that env's first reset state."""
+    cfg = override(default_config("point_star"), {
+        "density.kind": "vae", "sac.hidden": (4,), "smm.disc_hidden": (4,), "smm.num_skills": 2,
+        "train.num_envs": 2, "train.total_env_steps": 40, "train.steps_per_epoch": 20, "train.learning_starts": 10,
+        "train.batch_size": 4, "train.updates_per_env_step": 0.0, "train.reset": reset})
+    assert default_config("point_star").train.reset == "fresh"
+    ts, _ = jax.jit(make_train(cfg, NoisyStart()))(jax.random.key(0))
+    s = np.asarray(ts.buffer.data["s"]).reshape(20, 2, 2)     # (step, env, obs)
+    starts = s[::2]                                           # each env's 10 episode starts
+    for i in range(2):
+        distinct = len({tuple(x) for x in starts[:, i]})
+        assert distinct == (10 if reset == "fresh" else 1), (reset, starts[:, i])
+    assert not np.array_equal(starts[0, 0], starts[0, 1])     # the envs' first draws differ either way
+
+
+def test_fresh_resets_leave_a_box2d_point_run_unchanged():
+    """The Box2D point's reset draws nothing (the origin, at rest): train.reset fresh and first give
+    bitwise the same run."""
+    env = envs.make("point_star")
+    runs = [jax.jit(make_train(override(default_config("point_star"), {
+        "train.total_env_steps": 1000, "train.steps_per_epoch": 500, "train.learning_starts": 500,
+        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25, "sac.hidden": (16, 16),
+        "smm.disc_hidden": (16, 16), "train.reset": reset}), env))(jax.random.key(0)) for reset in ("fresh", "first")]
+    for k, v in runs[0][1].items():
+        np.testing.assert_array_equal(np.asarray(v), np.asarray(runs[1][1][k]), err_msg=k)
+    np.testing.assert_array_equal(np.asarray(runs[0][0].buffer.data["s2"]), np.asarray(runs[1][0].buffer.data["s2"]))

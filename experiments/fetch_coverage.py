@@ -88,7 +88,7 @@ def main(argv=None):
     base = command_line.with_sets(args, fetch_goals.base_config(sc, epochs, args.env))
     methods = command_line.select_groups(args, fetch_goals.methods_of(sc))
     goal_env = make_env(fetch_goals.goal_config(base))
-    goals, table = fetch_goals.goals_of(goal_env, GOALS), table_of(goal_env)
+    goals, table = fetch_goals.goals_of(goal_env, GOALS)[0], table_of(goal_env)
     rep = report.Report(
         args, f"Fig. 2c diagnostic: block positions during training on p* ({args.env})",
         "(Fig. 2c's premise) p*'s goal term is uniform over block positions on the table, so an agent "

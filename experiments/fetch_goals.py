@@ -7,12 +7,17 @@ gripper with App. D.2's formula). Then, for goals g drawn uniformly on the table
 every method and seed), each trained agent looks for g in a number of episodes and we record the
 episode in which the block first came within the goal's radius (fetch: 0.1 m; fetch_table: 0.05 m).
 
+Goals a block already holds at its start are drawn again, as the release's goal sampler does
+(``--keep-solved-goals`` keeps them); the table says how many draws that rejected.
+
 ``--adaptation posterior`` (the released code's test protocol, the default): no gradient updates;
 each episode draws z from the p(z) posterior of the episodes before it (``update_p_z_prior_coeff``
-1) and its actor, with probability 0.1 the trained policy, else one drawn uniformly from the policy
-snapshots taken in training and the trained policy (``--on-policy-prob 1``: the trained policy
-only, the release's test_no_ha). Training keeps 10 snapshots, one every 1/20 of the epochs (the
-release saves one every 50 of its 1000 epochs and draws 9 of them, recent ones more often).
+1). Each method gets two rows from the same trained agents: the trained policy alone (the release's
+default ``test_no_ha``), and with historical averaging (``test_ha``, the row marked "+ HA"): an
+episode's actor is the trained policy with probability ``--on-policy-prob`` (0.1), else one drawn
+uniformly from 10 policies, the trained one and the 9 newest of the snapshots that training takes
+every 1/20 of the epochs (the release saves one every 50 of its 1000 epochs and draws 9 of them,
+recent ones more often, plus the final one).
 ``--adaptation finetune``: SAC updates on the sparse reward ``--finetune-reward-scale`` *
 1(||s_obj - g|| < radius) alone (no SMM terms, fresh replay buffer, z from the uniform p(z)), with
 ``--finetune-updates`` updates per env step. One program per method: train (seeds vmapped), then
@@ -50,15 +55,29 @@ MARKS = (10, 50, 100)          # "goals found within N episodes" columns
 GOAL_EPS = 0.05                # fetch_table's goal radius (fetch: its distance_threshold, 0.1)
 SNAPSHOTS = 20                 # training takes a policy snapshot every epochs / SNAPSHOTS epochs
 ON_POLICY_PROB = 0.1           # the release's test_ha: the trained policy acts in this share of episodes
+TEST_POLICIES = 10             # the release's test_ha: num_historical_policies (9 snapshots + the trained one)
+HA = " + HA"                   # the row suffix of the test with historical averaging
 FINETUNE_REWARD_SCALE = 1.0    # finetune: the sparse goal reward's scale, whatever training used
 FINETUNE_UPDATES = 1           # finetune: gradient updates per env step
 RAW = "fetch_goals_raw.npz"    # per-seed results, written next to the table
 
 
-def goals_of(goal_env, n: int, seed: int = 0) -> np.ndarray:
+def goals_of(goal_env, n: int, seed: int = 0, redraw: bool = True) -> tuple[np.ndarray, int]:
     """(n, 3) test goals from the env's ``sample_goal`` (fetch: the release's uniform prior on the
-    table with a 0.1 m margin; fetch_table: uniform, >= 0.1 m from the block's start)."""
-    return np.asarray(jax.vmap(goal_env.sample_goal)(jax.random.split(jax.random.key(seed), n)))
+    table with a 0.1 m margin; fetch_table: uniform, >= 0.1 m from the block's start), and how many
+    draws were rejected: with ``redraw`` a goal the block holds at its start is drawn again (the
+    release's sampler), in the order of the draws; the first n draws are the goals without it."""
+    draw = jax.jit(jax.vmap(goal_env.sample_goal))
+    key, kept, rejected, i = jax.random.key(seed), [], 0, 0
+    while len(kept) < n:
+        g = np.asarray(draw(jax.random.split(key if i == 0 else jax.random.fold_in(key, i), n)))
+        held = solved_at_start(goal_env, g) if redraw else np.zeros(n, bool)
+        for goal, h in zip(g, held):
+            if len(kept) < n:
+                rejected += int(h)
+                kept += [] if h else [goal]
+        i += 1
+    return np.stack(kept), rejected
 
 
 def solved_at_start(goal_env, goals: np.ndarray) -> np.ndarray:
@@ -100,18 +119,22 @@ def finetune_config(cfg, episodes: int, num_envs: int = 1, reward_scale: float =
 
 
 def make_adaptation(cfg, args, goal_env):
-    """``adapt_to(trained, goal, key) -> (first_success, final p(z) max)`` for ``args.adaptation``;
-    ``goal`` may be traced. ``goal_env``: ``make_env(goal_config(cfg))``, built once for all methods
-    (they differ in SAC and SMM settings, not in the env)."""
+    """``adapt_to(trained, goal, key) -> {row suffix: (first_success, final p(z) max)}`` for
+    ``args.adaptation`` (posterior: "" the trained policy alone, " + HA" historical averaging, with
+    the same key); ``goal`` may be traced. ``goal_env``: ``make_env(goal_config(cfg))``, built once
+    for all methods (they differ in SAC and SMM settings, not in the env)."""
     E = SCALES[args.scale]["episodes"]
     if args.adaptation == "posterior":
         spec = spec_of(cfg, goal_env)
 
         def adapt_to(trained, goal, key):
-            search = adapt.make_goal_search(cfg, goal_env.with_goal(goal), E, on_policy_prob=args.on_policy_prob,
-                                            spec=spec)
-            first, _, p_z = search(trained, key)
-            return first, p_z[-1].max()
+            out = {}
+            for row, prob in (("", 1.0), (HA, args.on_policy_prob)):
+                search = adapt.make_goal_search(cfg, goal_env.with_goal(goal), E, on_policy_prob=prob,
+                                                num_policies=TEST_POLICIES, spec=spec)
+                first, _, p_z = search(trained, key)
+                out[row] = (first, p_z[-1].max())
+            return out
         return adapt_to
     ft_cfg = finetune_config(cfg, E, reward_scale=args.finetune_reward_scale, updates=args.finetune_updates)
 
@@ -119,7 +142,7 @@ def make_adaptation(cfg, args, goal_env):
         train = make_train(ft_cfg, goal_env.with_goal(goal))
         ts = adapt.graft(train.init(key), trained, jnp.zeros_like(trained.z_logits), key)
         ts, m = jax.lax.scan(lambda s, _: train.epoch(s), ts, None, length=train.num_epochs)
-        return adapt.first_success(m["goal_hits"][:, 0], E), jnp.exp(ts.z_logits).max()
+        return {"": (adapt.first_success(m["goal_hits"][:, 0], E), jnp.exp(ts.z_logits).max())}
     return adapt_to
 
 
@@ -133,8 +156,8 @@ def prepare_method(cfg, goals: np.ndarray, args, goal_env) -> dict:
     def one_seed(key):
         k_train, k_test = jax.random.split(key)
         ts, m = train(k_train)
-        first, pz = jax.vmap(lambda g, k: adapt_to(ts, g, k))(goals_j, jax.random.split(k_test, len(goals)))
-        return first, pz, m["r_env"]
+        rows = jax.vmap(lambda g, k: adapt_to(ts, g, k))(goals_j, jax.random.split(k_test, len(goals)))
+        return rows, m["r_env"]
 
     keys = engine.seed_keys(args.seeds, args.first_seed)
     t0 = time.perf_counter()
@@ -144,12 +167,15 @@ def prepare_method(cfg, goals: np.ndarray, args, goal_env) -> dict:
 
 def execute_method(p: dict, goals: int, episodes: int, log) -> dict:
     t0 = time.perf_counter()
-    first, pz, r_env = jax.tree.map(np.asarray, jax.block_until_ready(p["compiled"](p["keys"])))
+    """Runs a prepared method: {row suffix: its result} (the rows share the training and its costs)."""
+    t0 = time.perf_counter()
+    rows, r_env = jax.tree.map(np.asarray, jax.block_until_ready(p["compiled"](p["keys"])))
     run_s = time.perf_counter() - t0
     log(f"  compile {p['compile_s']:.1f} s, run {run_s:.1f} s")
     T = p["cfg"].env.kwargs()["episode_length"]
-    return {"first": first, "pz_max": pz, "r_env": r_env, "compile_s": p["compile_s"], "run_s": run_s,
-            "env_steps": p["cfg"].train.total_env_steps + goals * episodes * T}
+    return {row: {"first": first, "pz_max": pz, "r_env": r_env, "compile_s": p["compile_s"], "run_s": run_s,
+                  "env_steps": p["cfg"].train.total_env_steps + len(rows) * goals * episodes * T}
+            for row, (first, pz) in rows.items()}
 
 
 def base_config(sc: dict, epochs: int, env: str = "fetch"):
@@ -176,8 +202,10 @@ def parse(argv):
         p.add_argument("--adaptation", choices=ADAPTATIONS, default="posterior",
                        help="posterior: the released test protocol, no updates (default); finetune: SAC updates")
         p.add_argument("--on-policy-prob", type=float, default=ON_POLICY_PROB, metavar="P",
-                       help="posterior: share of episodes the trained policy acts in, the rest a snapshot "
-                            "(default %(default)g; 1: the trained policy only)")
+                       help="posterior, the '+ HA' rows: share of episodes the trained policy acts in, the "
+                            "rest one of the newest snapshots or it (default %(default)g, the release's test_ha)")
+        p.add_argument("--keep-solved-goals", action="store_true",
+                       help="keep goals the block holds at its start (default: draw them again, as released)")
         p.add_argument("--finetune-reward-scale", type=float, default=FINETUNE_REWARD_SCALE, metavar="S",
                        help="finetune: scale of the sparse goal reward (default %(default)g)")
         p.add_argument("--finetune-updates", type=int, default=FINETUNE_UPDATES, metavar="U",
@@ -200,13 +228,14 @@ def main(argv=None):
     base = command_line.with_sets(args, base_config(sc, epochs, args.env))
     methods = command_line.select_groups(args, methods_of(sc))
     goal_env = make_env(goal_config(base))
-    goals = goals_of(goal_env, sc["goals"])
+    goals, rejected = goals_of(goal_env, sc["goals"], redraw=not args.keep_solved_goals)
     at_start = solved_at_start(goal_env, goals)
     E = sc["episodes"]
     radius = goal_radius(goal_env)
     marks = [m for m in MARKS if m <= E] or [E]
     test = (f"the released test protocol: {E} episodes, no updates, z from the p(z) posterior (coeff 1), the "
-            f"trained policy in {args.on_policy_prob:g} of the episodes, else a snapshot or it"
+            f"trained policy alone (rows '{HA.strip()}': in {args.on_policy_prob:g} of the episodes, else one of "
+            f"{TEST_POLICIES} policies, it and the newest snapshots)"
             if args.adaptation == "posterior" else
             f"fine-tuning on {args.finetune_reward_scale:g} * 1(||block - g|| < {radius:g}) for {E} episodes, 1 env, "
             f"{args.finetune_updates} update(s) per step")
@@ -218,8 +247,8 @@ def main(argv=None):
         f"env steps ({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets {list(sc['hidden'])}, "
         f"VAE density {list(sc['vae'])} on {q_input(base, goal_env)}, reward scale {base.smm.reward_scale:g}); "
         "then for each of "
-        f"{len(goals)} goals (uniform on the table, fixed across methods and seeds; {at_start.mean():.0%} already "
-        f"within {radius:g} m of the block's start) {test}; 'found at N' = fraction of (seed, goal) pairs whose "
+        f"{len(goals)} goals (uniform on the table, fixed across methods and seeds; {rejected} draws within "
+        f"{radius:g} m of the block's start drawn again, {at_start.mean():.0%} kept there) {test}; 'found at N' = fraction of (seed, goal) pairs whose "
         f"block came within {radius:g} m of the goal within N episodes.")
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     results = {}
@@ -246,9 +275,10 @@ def main(argv=None):
         args.compile_workers)
     for lab, p in compiled:
         log(f"fetch_goals: {lab}")
-        r = execute_method(p, len(goals), E, log)
+        rows = execute_method(p, len(goals), E, log)
         del p
-        results[lab] = r
+        results.update({lab + row: r for row, r in rows.items()})
+        r = rows[""]
         rep.compile_s += r["compile_s"]
         rep.run_s += r["run_s"]
         rep.env_steps += args.seeds * r["env_steps"]

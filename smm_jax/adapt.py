@@ -31,15 +31,17 @@ def pz_posterior(successes, trials, prior_logits=None, coeff: float = 1.0):
 
 
 def make_goal_search(cfg: config_lib.Config, env, episodes: int, coeff: float = 1.0,
-                     on_policy_prob: float = 0.1, spec=None):
+                     on_policy_prob: float = 1.0, num_policies: int = 10, spec=None):
     """``search(trained, key) -> (first_success, hits (episodes,), p_z (episodes, K))``: the released
     code's test protocol on ``env`` (a goal task: ``metrics["goal"]`` >= 0 inside the goal).
 
     ``episodes`` episodes one after another, no gradient updates: each draws z from the p(z)
     posterior of the episodes before it (``pz_posterior`` with ``coeff``) and its actor, with
-    probability ``on_policy_prob`` the trained policy, else one drawn uniformly from the trained
-    state's policy snapshots and the trained policy (the released code's 9 checkpoints + the final
-    one); actions are sampled. An episode succeeds if the goal is entered at any step;
+    probability ``on_policy_prob`` the trained policy, else one drawn uniformly from
+    ``num_policies`` policies: the trained one and the newest ``num_policies - 1`` snapshots (the
+    released code's ``num_historical_policies`` 10: 9 checkpoints and the final one). The default,
+    ``on_policy_prob`` 1, is the released test's default (``test_no_ha``: the trained policy alone);
+    its ``test_ha`` is 0.1. Actions are sampled. An episode succeeds if the goal is entered at any step;
     ``first_success`` is the 1-based episode of the first success, ``episodes + 1`` if none.
     ``p_z`` is the p(z) each episode drew from."""
     K = cfg.smm.num_skills
@@ -49,15 +51,17 @@ def make_goal_search(cfg: config_lib.Config, env, episodes: int, coeff: float = 
         policy = trained.sac.policy
         H = 0 if trained.history is None else jax.tree.leaves(trained.history)[0].shape[0]
         params = jax.tree.map(lambda p: p[None], policy) if H == 0 else history_lib.stacked(trained.history, policy)
-        filled = jnp.minimum(trained.history_count, H)
+        filled = jnp.minimum(trained.history_count, min(H, num_policies - 1))   # snapshots to draw from
+        newest = (trained.history_count - 1) % max(H, 1)
 
         def episode(carry, k):
             successes, trials = carry
             kz, kon, ka, kr = jax.random.split(k, 4)
             logits = pz_posterior(successes, trials, coeff=coeff)
             z = jax.random.categorical(kz, logits)
-            pick = jax.random.randint(ka, (), 0, filled + 1)          # filled = the trained policy
-            actor = jnp.where(jax.random.bernoulli(kon, on_policy_prob) | (pick == filled), H, pick)
+            age = jax.random.randint(ka, (), 0, filled + 1)           # 0 = newest snapshot; filled = trained
+            on = jax.random.bernoulli(kon, on_policy_prob) | (age == filled)
+            actor = jnp.where(on, H, (newest - age) % max(H, 1))
             _, goal, _, _ = rollout(params, actor[None], z[None], kr)
             hit = jnp.any(goal >= 0)
             carry = (successes.at[z].add(hit.astype(jnp.float32)), trials.at[z].add(1.0))

@@ -59,13 +59,14 @@ def _policy(push_skill):
     return params
 
 
-def _trained(push_skill, snapshots=None):
+def _trained(push_skill, snapshots=None, count=None):
+    """A trained state's stand-in; ``snapshots`` in ring slot order, ``count`` taken so far (default: one each)."""
     policy = _policy(push_skill)
     if snapshots is None:
         return SimpleNamespace(sac=SimpleNamespace(policy=policy), history=None, history_count=jnp.zeros((), jnp.int32))
     hist = jax.tree.map(lambda *xs: jnp.stack(xs), *snapshots)
     return SimpleNamespace(sac=SimpleNamespace(policy=policy), history=hist,
-                           history_count=jnp.asarray(len(snapshots), jnp.int32))
+                           history_count=jnp.asarray(len(snapshots) if count is None else count, jnp.int32))
 
 
 def test_posterior_is_the_released_formula():
@@ -103,3 +104,25 @@ def test_goal_search_acts_with_snapshots_or_the_trained_policy(on_policy_prob, w
     search = make_goal_search(_cfg(), PushRight(), E, on_policy_prob=on_policy_prob)
     _, hits, _ = jax.jit(lambda k: search(trained, k))(jax.random.key(0))
     assert abs(float(np.mean(hits)) - want) < 0.08
+
+
+def _pushes_always():
+    """A policy every skill of which enters PushRight's goal."""
+    p = _policy(None)
+    p["params"]["MLP_0"]["Dense_1"]["bias"] = p["params"]["MLP_0"]["Dense_1"]["bias"].at[0].set(10.0)
+    return p
+
+
+@pytest.mark.parametrize("num_policies, want", [(4, 1.0), (5, 0.8)])
+def test_goal_search_draws_the_newest_snapshots_and_the_trained_policy(num_policies, want):
+    """A ring of 4 slots after 5 snapshots: slot 0 is the newest, slot 1 the oldest, and only the oldest
+    misses the goal. ``num_policies`` 4 draws the trained policy and the 3 newest snapshots (the
+    released code's 10 = 9 checkpoints + the final policy, scaled down): every episode hits; 5 adds
+    the oldest, so 1 in 5 misses."""
+    good, bad = _pushes_always(), _policy(None)
+    trained = _trained(push_skill=None, snapshots=[good, bad, good, good], count=5)
+    trained.sac.policy = good
+    E = 400
+    search = make_goal_search(_cfg(), PushRight(), E, on_policy_prob=0.0, num_policies=num_policies)
+    _, hits, _ = jax.jit(lambda k: search(trained, k))(jax.random.key(1))
+    assert abs(float(np.mean(hits)) - want) < 0.06

@@ -109,6 +109,21 @@ def test_goals_uniform_on_table_and_goal_fires_within_threshold(env):
         assert float(e._metrics(obs)["goal"]) == (0.0 if inside else -1.0)
 
 
+def test_fig2c_goals_the_block_holds_at_its_start_are_drawn_again():
+    """The release's goal sampler draws again while the block at reset is within the threshold; the
+    first n draws are the goals without the redraw, and a fair share of them hold at the start."""
+    from experiments import fetch_goals
+
+    genv = envs.make("fetch", task="goal")
+    kept, kept_rejected = fetch_goals.goals_of(genv, 200, redraw=False)
+    goals, rejected = fetch_goals.goals_of(genv, 200)
+    held = fetch_goals.solved_at_start(genv, kept)
+    assert kept_rejected == 0 and 0.05 < held.mean() < 0.4, held.mean()
+    assert goals.shape == (200, 3) and not fetch_goals.solved_at_start(genv, goals).any()
+    np.testing.assert_array_equal(goals[:200 - int(held.sum())], kept[~held])   # same draws, in order
+    assert rejected >= held.sum()
+
+
 # ---- physics: one compiled rollout ---------------------------------------------------------------
 
 def _push_actions():
@@ -179,7 +194,10 @@ def test_fig2c_smoke_on_fetch_with_the_released_test_protocol(tmp_path):
 
     md = fetch_goals.main(["--scale", "smoke", "--groups", "SMM K=4", "--out", str(tmp_path)]).read_text()
     assert "PARTIAL" not in md and "| SMM K=4 |" in md and "the released test protocol" in md
+    assert "| SMM K=4 + HA |" in md and "drawn again" in md   # both test policies, from the same agents
     raw = fetch_goals.load_raw(tmp_path / fetch_goals.RAW)
+    assert list(raw) == ["SMM K=4", "SMM K=4 + HA"]
+    np.testing.assert_array_equal(raw["SMM K=4"]["r_env"], raw["SMM K=4 + HA"]["r_env"])
     first, pz = raw["SMM K=4"]["first"], raw["SMM K=4"]["pz_max"]
     E = fetch_goals.SCALES["smoke"]["episodes"]
     assert first.shape == pz.shape == (1, fetch_goals.SCALES["smoke"]["goals"])

@@ -26,6 +26,19 @@ def test_histogram_log_prob_matches_numpy_counts():
     assert int(histogram.bin_index(grid, jnp.array([5.0, -3.0]))) == int(histogram.bin_index(grid, jnp.array([0.9, 0.1])))
 
 
+def test_histogram_bins_are_the_released_floor_of_s_over_the_width():
+    """Bounds off the bin lattice (the star maze's corner at (-6.18, -10.21)): the grid starts at
+    the multiple of the width below them, so a state's bin is floor(s / w) from the origin."""
+    grid = histogram.make_grid((0, 1), ((-6.183, 6.2), (-10.209, 10.3)), 1.0)
+    assert grid.low == (-7.0, -11.0) and grid.shape == (14, 22)
+    rng = np.random.default_rng(1)
+    s = rng.uniform([-6.1, -10.1], [6.1, 10.2], size=(300, 2))
+    cells = np.floor(s) - np.array([-7.0, -11.0])
+    want = cells[:, 0] * 22 + cells[:, 1]
+    np.testing.assert_array_equal(np.asarray(histogram.bin_index(grid, jnp.asarray(s, jnp.float32))), want)
+    assert histogram.make_grid((0,), ((-2.0, 2.0),), 0.05).low == (-2.0,)    # on the lattice: kept
+
+
 def _fit_vae(z_mode, steps=300):
     """A VAE fit to two skills that visit different points: (its log q, init, log_prob, state)."""
     import jax

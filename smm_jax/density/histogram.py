@@ -1,7 +1,9 @@
 """Per-skill visitation counts on a static grid: the paper's density q(s|z) for StarEnv.
 
 Counts are over floor((s[axes] - low) / bin_width) and include every state ever collected, so q is
-the historical average over past policies that fictitious play asks for (App. A, Eq. 6).
+the historical average over past policies that fictitious play asks for (App. A, Eq. 6). The grid's
+low corner sits on a whole multiple of bin_width, so a bin is the released code's floor(s / bin_width)
+from the origin; the grid is bounded (the env's bounds), and a state off it counts in the edge bin.
 log q(s|z) = log(max(count_z(bin), floor) / total_z).
 """
 from __future__ import annotations
@@ -33,8 +35,10 @@ class Grid:
 
 
 def make_grid(axes, bounds, bin_width: float) -> Grid:
-    shape = tuple(max(1, math.ceil((hi - lo) / bin_width - 1e-9)) for lo, hi in bounds)
-    return Grid(tuple(int(a) for a in axes), tuple(float(lo) for lo, _ in bounds), float(bin_width), shape)
+    """The bins of ``bin_width`` that cover ``bounds``, aligned to the origin (the release's bins)."""
+    low = tuple(math.floor(lo / bin_width + 1e-9) * bin_width for lo, _ in bounds)
+    shape = tuple(max(1, math.ceil((hi - lo) / bin_width - 1e-9)) for lo, (_, hi) in zip(low, bounds))
+    return Grid(tuple(int(a) for a in axes), tuple(float(lo) for lo in low), float(bin_width), shape)
 
 
 def bin_index(grid: Grid, s: jax.Array) -> jax.Array:

@@ -8,8 +8,8 @@ Physics (generated MJCF, ``PointStarMJX(...).xml``): a sphere of radius 0.1 and 
 joints, joint damping 10 (so dv/dt = -10 v, as the reference's Box2D linearDamping 10), and a motor of
 gear ``force`` on each axis, actions in [-1, 1]; no gravity, no floor. Env step dt = 0.01 s.
 
-Speed: the reference point (Box2D, mass 3e-4) reaches ~318 m/s, which MJX could not hold with walls
-(no continuous collision detection). We choose a **slower top speed** and also substep: terminal
+Speed: the reference point (Box2D, mass 3e-4) would reach 286.5 m/s under its damping (Box2D caps
+it at 200 m/s), which MJX could not hold with walls (no continuous collision detection). We choose a **slower top speed** and also substep: terminal
 speed = force / damping = 20 m/s per axis with the default force 200 (28 m/s diagonally), i.e. at
 most 0.28 m per env step and 0.07 m per physics substep (n_frames=4, timestep 0.0025), far below
 wall thickness (0.5) + radius (0.1); the constructor refuses settings whose per-substep move exceeds

@@ -3,8 +3,9 @@
 ``envs.make(name, **kwargs)`` builds one and checks its options; ``envs.names()`` lists them.
 Every name is also registered with brax, so ``brax.envs.get_environment(name)`` works. The envs of
 brax's own registry are here too, as ``brax:NAME`` (``envs.brax_names()``), built on brax's MJX
-backend with one more option, ``episode_length`` (brax's training default, 1000): they declare none
-of the attributes below, so the trainer takes them from the config (``smm_jax.env_spec``).
+backend with one more option, ``episode_length`` (brax's training default, 1000; a stock brax env
+built by brax itself gets the same default from the trainer, ``brax_episode_length``): they declare
+none of the other attributes below, so the trainer takes them from the config (``smm_jax.env_spec``).
 
 Contract every env here keeps (the trainer relies on nothing else):
   * ``reset(key) -> State`` / ``step(state, action) -> State``, jit- and vmap-able, actions in [-1, 1];
@@ -103,6 +104,15 @@ class BraxEnv(Wrapper):
     def __init__(self, env, episode_length: int):
         super().__init__(env)
         self.default_episode_length = episode_length
+
+
+def brax_episode_length(env) -> int | None:
+    """The episode length of an env of brax's own registry that declares none: brax's training
+    default (``BRAX_EPISODE_LENGTH``), as ``make("brax:NAME")`` gives it. None for any other env,
+    whose length cannot be guessed."""
+    cls = type(getattr(env, "unwrapped", env))
+    stock = any(cls is c for n, c in _brax_envs._envs.items() if n not in _REGISTRY)
+    return BRAX_EPISODE_LENGTH if stock else None
 
 
 def make(name: str, **kwargs):

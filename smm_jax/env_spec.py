@@ -1,7 +1,10 @@
 """What the trainer needs from an env beyond brax's ``Env``: taken from the env where it declares
 it, else from the config, and checked before anything compiles.
 
-* episode length: ``env.default_episode_length``, else the config's ``env.episode_length``;
+* episode length: ``env.default_episode_length``, else the config's ``env.episode_length``, else,
+  for an env of brax's own registry, brax's training default of 1000 steps
+  (``envs.brax_episode_length``, the default ``smm-jax train --env brax:NAME`` runs with), logged
+  once per env class;
 * goals: ``env.num_goals`` (absent: 0, and no ``goal_hits``); an env with goals reports the goal
   region it is in as ``state.metrics["goal"]`` (-1 in none);
 * density axes (what q(s|z) and, by default, d(z|s) look at): ``density.axes``, else
@@ -22,10 +25,15 @@ Every env of ``envs`` declares all of them; a stock brax env declares none.
 from __future__ import annotations
 
 import dataclasses
+import logging
 
-
+import envs
 from smm_jax import config as config_lib
 from smm_jax.density import histogram
+
+
+_log = logging.getLogger(__name__)
+_told_default_length: set[str] = set()   # env classes whose guessed episode length was logged
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,14 +59,29 @@ def needs_grid(cfg: config_lib.Config) -> bool:
                                                                          and q.kind == "histogram")
 
 
+def _brax_default_length(env, name: str) -> int:
+    """brax's training default for a stock brax env (said once per env class); a ConfigError for
+    any other env that declares no episode length."""
+    length = envs.brax_episode_length(env)
+    if length is None:
+        raise config_lib.ConfigError(
+            f"{name} declares no episode length and is not one of brax's registered envs (those default to "
+            f"{envs.BRAX_EPISODE_LENGTH}); set env.episode_length to an integer >= 1, e.g. "
+            f"--set env.episode_length={envs.BRAX_EPISODE_LENGTH}")
+    if name not in _told_default_length:
+        _told_default_length.add(name)
+        _log.warning("%s declares no episode length: using brax's training default, %d steps "
+                     "(set env.episode_length to change it)", name, length)
+    return length
+
+
 def spec_of(cfg: config_lib.Config, env) -> EnvSpec:
     """The env's :class:`EnvSpec` under ``cfg``; a ConfigError names the keys to set if one is missing."""
     need = config_lib.ConfigError
     name = _label(env)
     length = getattr(env, "default_episode_length", None) or cfg.env.kwargs().get("episode_length")
     if length is None:
-        raise need(f"{name} declares no episode length (brax envs have none of their own); set "
-                   "env.episode_length, e.g. --set env.episode_length=1000")
+        length = _brax_default_length(env, name)
     obs_size = int(env.observation_size)
     env_axes = tuple(getattr(env, "density_axes", ()) or ())
     axes = tuple(cfg.density.axes or env_axes or range(obs_size))

@@ -1,7 +1,8 @@
 """smm_jax.env_spec and brax's envs in the trainer: what an env that knows nothing of smm-jax
-needs from the config, the one-line errors when it is missing, and SAC / SMM trained on a stock
-brax env from the API and from the CLI."""
+needs from the config (a stock brax env's episode length: brax's default), the one-line errors
+when it is missing, and SAC / SMM trained on a stock brax env from the API and from the CLI."""
 import json
+import logging
 
 import jax
 import numpy as np
@@ -12,6 +13,7 @@ import envs
 from smm_jax import default_config, make_train, override
 from smm_jax.cli import main
 from smm_jax.config import ConfigError
+from smm_jax import env_spec
 from smm_jax.env_spec import spec_of
 
 SMALL = {"train.total_env_steps": 512, "train.steps_per_epoch": 256, "train.num_envs": 4,
@@ -64,8 +66,36 @@ def test_a_vae_on_axes_without_bounds_keeps_the_envs_grid_for_the_visit_counts()
         spec_of(override(vae, {"density.kind": "histogram"}), env)
 
 
+def test_a_stock_brax_env_without_an_episode_length_runs_brax_default_and_says_so_once(
+        pendulum, monkeypatch, caplog):
+    """As ``--env brax:NAME`` does: an env of brax's registry that declares no episode length gets
+    brax's training default, 1000 steps; the log says so once. The config's key still wins."""
+    monkeypatch.setattr(env_spec, "_told_default_length", set())
+    cfg = override(default_config("point_star", method="sac"), SMALL)
+    with caplog.at_level(logging.WARNING, logger="smm_jax.env_spec"):
+        train = make_train(cfg, pendulum)
+        assert train.spec.episode_length == 1000 == envs.BRAX_EPISODE_LENGTH
+        assert spec_of(cfg, pendulum).episode_length == spec_of(cfg, pendulum).episode_length == 1000
+    said = [r.getMessage() for r in caplog.records if "declares no episode length" in r.getMessage()]
+    assert said == ["InvertedPendulum declares no episode length: using brax's training default, 1000 steps "
+                    "(set env.episode_length to change it)"]
+    assert spec_of(override(cfg, {"env.episode_length": 30}), pendulum).episode_length == 30
+    assert envs.brax_episode_length(pendulum) == 1000 and envs.brax_episode_length(envs.make("two_state")) is None
+
+
+def test_an_env_that_is_not_brax_and_declares_no_episode_length_is_one_line():
+    env = envs.make("two_state")
+    del env.default_episode_length
+    cfg = override(default_config("two_state"), {"train.total_env_steps": 64, "train.steps_per_epoch": 32,
+                                                 "train.learning_starts": 32, "train.batch_size": 8})
+    with pytest.raises(ConfigError, match="^TwoState declares no episode length and is not one of brax's registered "
+                                          "envs .*; set env.episode_length to an integer >= 1") as e:
+        make_train(cfg, env)
+    assert "\n" not in str(e.value)
+    assert make_train(override(cfg, {"env.episode_length": 7}), env).spec.episode_length == 7
+
+
 @pytest.mark.parametrize("updates, expect", [
-    ({}, "declares no episode length.*set env.episode_length"),
     ({"env.episode_length": 100}, "density.kind=histogram needs density.bounds.*set density.axes"),
     ({"env.episode_length": 100, "density.axes": (7,)}, "density.axes must be indices < InvertedPendulum's "
                                                         "observation size 4"),

@@ -30,8 +30,10 @@ def table(tmp_path_factory):
 
 
 def test_wilson_interval():
-    lo, hi = hall_chance.wilson(0, 64)
-    assert lo == 0 and hi == pytest.approx(hall_chance.Z95 ** 2 / (64 + hall_chance.Z95 ** 2))
+    for n in (64, 1000):   # at 1000 the two terms of the low end differ by a rounding error
+        lo, hi = hall_chance.wilson(0, n)
+        assert lo == 0 and hi == pytest.approx(hall_chance.Z95 ** 2 / (n + hall_chance.Z95 ** 2))
+    assert hall_chance.wilson(1000, 1000)[1] == 1
     lo, hi = hall_chance.wilson(50, 100)
     assert lo == pytest.approx(1 - hi) and 0.40 < lo < 0.41
 

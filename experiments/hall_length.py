@@ -16,7 +16,7 @@ SCALES = {
     "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25, "eval_episodes": 4},
     # eval: 10 episodes of 100 steps after each epoch, the released code's 1000 evaluation steps.
     # Lengths from where random actions often reach a goal to where they (almost) never do, under the
-    # released dynamics (docs/results.md, "Random actions and hall length").
+    # released dynamics (experiments/results/hall_chance.md).
     "paper": {"lengths": (5.0, 10.0, 20.0, 30.0, 40.0), "epochs": 100, "hidden": (300, 300), "eval_episodes": 10},
 }
 SEEDS = {"smoke": 2, "paper": 20}

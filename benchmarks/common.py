@@ -12,6 +12,10 @@ from pathlib import Path
 
 import jax
 
+# The benchmarks' ``--set KEY=VALUE`` items become config overrides exactly as ``smm-jax train --set``
+# reads them: the package's own parser, re-exported here.
+from smm_jax.config_file import parse_sets  # noqa: F401
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -32,17 +36,6 @@ def timed(fn, *args, repeats: int = 3):
         out = jax.block_until_ready(fn(*args))
         best = min(best, time.perf_counter() - t0)
     return compile_s, best, out
-
-
-def parse_sets(items) -> dict:
-    """``KEY=VALUE`` items (``--set``) into config overrides, exactly as ``smm-jax train --set`` reads
-    them: the package's own parser, from ``smm_jax.config_file`` or, in trees from before that
-    module, ``smm_jax.cli``."""
-    try:
-        from smm_jax.config_file import parse_sets as parse  # noqa: PLC0415
-    except ImportError:
-        from smm_jax.cli import parse_sets as parse  # noqa: PLC0415
-    return parse(items)
 
 
 def add_record_option(p) -> None:

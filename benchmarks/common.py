@@ -44,11 +44,20 @@ def add_record_option(p) -> None:
                    help="print the results only: no benchmarks/results/*.json, no line in benchmarks/RESULTS.md")
 
 
+def script_path(argv0: str) -> str:
+    """The script as a path from the repository root when it lies inside it, so a recorded command
+    reads the same whatever checkout ran it (``python -m`` gives ``sys.argv[0]`` as an absolute path)."""
+    try:
+        return Path(argv0).resolve().relative_to(HERE.parent).as_posix()
+    except ValueError:
+        return argv0
+
+
 def record(name: str, results: dict, summary: str, line: bool = True) -> Path:
     """Writes results/NAME-<date>.json (NAME-<date>-<n>.json for the n-th run of a day, so an
     earlier run is never overwritten) and, unless ``line`` is False, appends one line to RESULTS.md."""
     today = datetime.date.today().isoformat()
-    command = " ".join([Path(sys.executable).name] + sys.argv)
+    command = " ".join([Path(sys.executable).name, script_path(sys.argv[0])] + sys.argv[1:])
     if os.environ.get("XLA_FLAGS"):      # part of what was measured (e.g. a command-buffer A/B)
         command = f"XLA_FLAGS='{os.environ['XLA_FLAGS']}' {command}"
     payload = {"benchmark": name, "date": today, "machine": machine(), "command": command,

@@ -19,6 +19,17 @@ def test_record_never_overwrites_and_appends_one_line(tmp_path, monkeypatch):
     assert len(lines) == 2 and lines[0].endswith("| x 1") and "| bench | test machine |" in lines[1]
 
 
+def test_record_names_the_script_from_the_repository_root(tmp_path, monkeypatch):
+    here = tmp_path.resolve() / "benchmarks"
+    here.mkdir()
+    monkeypatch.setattr(common, "HERE", here)
+    monkeypatch.setattr(common, "machine", lambda: "test machine")
+    monkeypatch.setattr(common.sys, "argv", [str(here / "." / "memory.py"), "--run"])
+    out = common.record("bench", {}, "s")
+    assert json.loads(out.read_text())["command"].endswith(" benchmarks/memory.py --run")
+    assert common.script_path("/elsewhere/x.py") == "/elsewhere/x.py"
+
+
 def test_parse_sets_reads_key_value_pairs():
     assert common.parse_sets(["train.num_envs=16", "sac.hidden=[32,32]"]) == {
         "train.num_envs": "16", "sac.hidden": "[32,32]"}

@@ -15,7 +15,7 @@ the state is not finite. The Ant's motors (gear 150) are strong enough that unif
 throw the torso above 1 m in most episodes; this is the model, not the solver: MuJoCo's fully
 converged solver, and gym's own Ant, do the same. Terminating there, as gym does, is what keeps a
 random Ant near the start instead of bouncing on into a goal.
-``terminate=False`` gives the old behaviour (done always 0; episodes end by time limit only).
+``terminate=False``: done always 0, episodes end by time limit only (the A/B against termination).
 
 Constraint solver: Newton (``solver``; "cg" for an A/B) with ``iterations`` = 4 and
 ``ls_iterations`` = 4. brax's ant uses 1 iteration, which leaves the contact impulses unconverged
@@ -29,7 +29,7 @@ sense. benchmarks/ant_random.py measures all of this for any setting.
 
 ``jacobian`` is MuJoCo's option ("dense" by default, as brax's ant; "sparse" for an A/B: the same
 trajectories up to float rounding for a few steps, then they part as contact dynamics amplify the
-differences; slower than dense on a GPU, benchmarks/README.md, so dense stays the default).
+differences; slower than dense on a GPU, benchmarks/README.md, so dense is the default).
 
 Observation: brax ant's observation with the torso position kept, so obs[:2] is torso xy:
 concat(qpos (15), qvel (14)). Reward: star.r_goal(torso xy). Episodes also end by time limit through

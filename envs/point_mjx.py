@@ -1,7 +1,7 @@
 """The point mass in the star maze as an MJX brax env: ``point_star`` with ``dynamics="mjx"``.
 
-This was point_star's only physics before the released Box2D point (``envs.box2d_point``) became
-the default; it stays so that tables made with it can be reproduced. It is slower than the released
+The released Box2D point (``envs.box2d_point``) is point_star's default; this one reproduces the
+tables made with the MJX point (docs/results.md says where they are). It is slower than the released
 point (whose top speed MJX cannot hold at its walls, see below) and uses the "inscribed" star layout.
 
 Physics (generated MJCF, ``PointStarMJX(...).xml``): a sphere of radius 0.1 and mass 1 on x/y slide
@@ -9,24 +9,23 @@ joints, joint damping 10 (so dv/dt = -10 v, as the reference's Box2D linearDampi
 gear ``force`` on each axis, actions in [-1, 1]; no gravity, no floor. Env step dt = 0.01 s.
 
 Speed: the reference point (Box2D, mass 3e-4) would reach 286.5 m/s under its damping (Box2D caps
-it at 200 m/s), which MJX could not hold with walls (no continuous collision detection). We choose a **slower top speed** and also substep: terminal
+it at 200 m/s), which MJX cannot hold with walls (no continuous collision detection). We choose a **slower top speed** and also substep: terminal
 speed = force / damping = 20 m/s per axis with the default force 200 (28 m/s diagonally), i.e. at
 most 0.28 m per env step and 0.07 m per physics substep (n_frames=4, timestep 0.0025), far below
 wall thickness (0.5) + radius (0.1); the constructor refuses settings whose per-substep move exceeds
 that. A constant full push along a hall's axis reaches that hall's goal (11.5 m out at hall_length
 10) at step ~64 of 100, so the task is solvable in one episode, while uniform random actions (a
 random walk of ~0.1 m per step) leave ~93% of agents in the central region after 100 steps.
-Walls (measured, 256 envs x 300 steps of constant pushes in all directions): the point's centre
-never crosses a wall face by more than 0.026 (n_frames=2: 0.06-0.12, soft contacts stopping a
-28 m/s impact; worst at hall-end corners), and never by more than 0 under random actions.
+Walls: soft contacts stopping a 28 m/s impact let the point's centre cross a wall face slightly
+under constant pushes (worst at hall-end corners; tests/test_point_star.py's WALL_TOL bounds it),
+several times farther at n_frames=2, and not at all under random actions.
 Contacts: only agent-vs-wall pairs exist (walls are world geoms: contype 0 / conaffinity 1, the agent
 contype 1 / conaffinity 0), frictionless (condim 1), solref timeconst = 2 * timestep; Newton solver
-with 1 iteration and 4 line-search iterations (more iterations did not reduce penetration).
+with 1 iteration and 4 line-search iterations (more iterations do not reduce penetration).
 ``jacobian="sparse"`` (MuJoCo's option; our default) factors the 2x2 mass matrix without a dense
-Cholesky, which raised its raw env steps/s on a GPU (benchmarks/RESULTS.md). The same trajectories as "dense" in free space; at walls the contact
-solve's float path differs (~1e-3 at impact) and walls hold as well (tests/test_point_star.py). The
-result tables name their commit; those made before "sparse" became the default used "dense"
-(``--set env.jacobian=dense`` reproduces them).
+Cholesky, which gives more raw env steps/s on a GPU (benchmarks/RESULTS.md). The same trajectories as "dense" in free space; at walls the contact
+solve's float path differs (~1e-3 at impact) and walls hold as well (tests/test_point_star.py). A result
+table names its commit, whose default applies; ``--set env.jacobian=dense`` selects "dense".
 
 Observation: xy (+ xy velocity if obs_velocity). Reward: star.r_goal(xy). done is always 0 (episodes
 end by time limit through brax's EpisodeWrapper). Metrics: goal, x, y, hall (scalars).

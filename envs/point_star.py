@@ -8,8 +8,8 @@ Two physics, one option:
   reproduced in pure JAX (``envs.box2d_point``), with swept collision so that the walls hold at the
   point's top speed of 2 m per step. Uniform random actions reach a hall-10 goal in about a quarter
   of 100-step episodes, as in the released env.
-* ``dynamics="mjx"``: the earlier MuJoCo (MJX) point, slowed down to 20 m/s so that discrete
-  contacts hold the walls (``envs.point_mjx``); kept to reproduce tables made with it.
+* ``dynamics="mjx"``: a MuJoCo (MJX) point, slowed down to 20 m/s so that discrete contacts hold
+  the walls (``envs.point_mjx``); it reproduces the tables made with it.
 
 Options that only one physics has (``n_frames``, ``iterations``, ``ls_iterations``, ``jacobian`` for
 MJX; ``restitution``, ``friction`` for Box2D) are refused for the other; ``None`` means that

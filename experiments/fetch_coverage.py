@@ -23,7 +23,7 @@ from smm_jax import override
 from smm_jax.train import make_env, make_train
 
 SEEDS = {"smoke": 1, "paper": 5}
-CELL = 0.05                       # the count baseline's block bin (issue 6)
+CELL = 0.05                       # table cell for "cells entered", metres: the count baseline's block bin
 MOVED = (0.05, 0.10, 0.20)        # "block moved more than" thresholds, metres
 GOALS = fetch_goals.SCALES["paper"]["goals"]   # every scale: checking goals costs nothing here
 

@@ -13,7 +13,7 @@ import envs
 
 # ---- ant_star --------------------------------------------------------------------------------
 def test_ant_star_builds_steps_and_stays_inside():
-    """Random actions with terminate=False (the old behaviour): done stays 0 although the torso leaves
+    """Random actions with terminate=False (time limit only): done stays 0 although the torso leaves
     the healthy z range in this rollout."""
     env = envs.make("ant_star", terminate=False)
     assert env.num_goals == 3 and env.default_episode_length == 500 and env.density_axes == (0, 1)

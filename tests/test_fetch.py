@@ -1,8 +1,8 @@
 """fetch: gym's Fetch pick-and-place model in MJX (envs/fetch.py); skipped without gymnasium-robotics.
 
 Fast tests: the model edits, the missing-extra error, options, reward terms, off-table test, goals.
-Physics tests (slow: one vmapped 50-step rollout of 8 episodes shares a single compile, ~1 min of
-compilation on 2 shared cores): the block rests, a scripted push moves it, the off-table termination
+Physics tests (slow: one vmapped 50-step rollout of 8 episodes shares a single compile, which
+dominates their time): the block rests, a scripted push moves it, the off-table termination
 fires, random episodes mostly keep the block on the table.
 """
 import builtins

@@ -1,9 +1,9 @@
 """fetch_table: physics (rest, push, pick), options, reward, goal mode, jit/vmap, trainer and Fig. 2c smoke.
 
-The env tests share one jitted step (measured: 21 tests in 38 s on 2 shared cores). The Fig. 2c
-smoke trains SMM K=4 (VAE density) on fetch_table through make_train and fine-tunes it on 3 goals:
-one program (~80 s of compilation on 2 cores; SAC's, the same size, is left out: SAC's K = 1 path
-trains in the point_star experiments and fetch_coverage's smoke).
+The env tests share one jitted step, so the file compiles it once. The Fig. 2c smoke trains SMM
+K=4 (VAE density) on fetch_table through make_train and fine-tunes it on 3 goals: one program, its
+compile the file's largest cost (SAC's, the same size, is left out: SAC's K = 1 path trains in the
+point_star experiments and fetch_coverage's smoke).
 """
 import jax
 import jax.numpy as jnp

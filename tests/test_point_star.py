@@ -168,9 +168,9 @@ def test_point_brax_wrappers_episode_and_autoreset():
     assert s.info["steps"].shape == (4,) and "truncation" in s.info
 
 
-# ---- point_star, dynamics="mjx" (the earlier MuJoCo point) -----------------------------------
-# Allowed crossing of a wall face by the MJX point's centre (measured worst case 0.026; see
-# envs/point_mjx.py).
+# ---- point_star, dynamics="mjx" (the MuJoCo point) --------------------------------------------
+# Allowed crossing of a wall face by the MJX point's centre: soft contacts let it in a little at
+# 28 m/s impacts (envs/point_mjx.py); the bound is about twice the worst crossing, off the noise.
 WALL_TOL = 0.05
 
 
@@ -228,13 +228,13 @@ def test_mjx_point_dense_jacobian_same_physics(mjx_point):
 def test_brax_sac_runs_on_point_star(monkeypatch):
     from brax.training.agents.sac import train as sac
 
-    def device_put_replicated(tree, devices):                     # removed from current jax
+    def device_put_replicated(tree, devices):                     # not in the installed jax; brax's SAC calls it
         return jax.device_put(jax.tree.map(lambda x: jnp.stack([x] * len(devices)), tree), devices[0])
     monkeypatch.setattr(jax, "device_put_replicated", device_put_replicated, raising=False)
 
     env = envs.make("point_star")
     # num_evals=1: the same training (one epoch after the prefill) and one evaluation after it; 2
-    # added an evaluation before training, which brax compiles separately (~7 s)
+    # would add an evaluation before training, which brax compiles separately
     make_policy, params, metrics = sac.train(
         environment=env, num_timesteps=1000, episode_length=100, num_envs=8, num_eval_envs=4,
         batch_size=32, min_replay_size=200, max_replay_size=5000, grad_updates_per_step=1,

@@ -7,8 +7,8 @@
 # RESULTS.md and untar the JSON into benchmarks/ there). A benchmark that fails or times out is
 # reported and the next one still runs (exit status 1 at the end); one that would not fit in what is
 # left of GPU_ALL_BUDGET_S (seconds, default 570) is skipped. The targets come first.
-# The times in the comments are estimates for one H100 from earlier runs of each benchmark, compile
-# included (the whole call has not been timed on a GPU yet).
+# The times in the comments are estimates for one H100, compile included, from each benchmark's own
+# lines in benchmarks/RESULTS.md; each line's limit leaves room over its estimate.
 set -u
 PY=${1:-python}
 OUT=${2:-}

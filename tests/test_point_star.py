@@ -243,3 +243,28 @@ def test_brax_sac_runs_on_point_star(monkeypatch):
     policy = make_policy(params, deterministic=True)
     a, _ = policy(jnp.zeros(2), jax.random.PRNGKey(0))
     assert a.shape == (2,)
+
+
+def test_four_impacts_per_step_leave_random_episodes_as_with_boxes_eight():
+    """Box2D sub-steps a body up to 8 times per step (b2_maxSubSteps); ours resolves 4 impacts and
+    drops the rest of the step. Under uniform random actions (the most bouncing a policy does near
+    the start) no step of 300 episodes at hall 10 meets a 5th impact: 8 give the same trajectories."""
+    import functools
+
+    from envs import box2d_point
+
+    env = envs.make("point_star", hall_length=10.0)
+    acts = jax.random.uniform(jax.random.key(0), (100, 300, 2), minval=-1, maxval=1)
+
+    @functools.partial(jax.jit, static_argnums=0)
+    def roll(m):
+        step = jax.vmap(lambda x, v, a: box2d_point.step(env.walls, x, v, a, env.params, max_impacts=m))
+
+        def body(c, a):
+            x, v = step(*c, a)
+            return (x, v), x
+        zeros = jnp.zeros((300, 2))
+        return jax.lax.scan(body, (zeros, zeros), acts)[1]
+    xs4, xs8 = np.asarray(roll(4)), np.asarray(roll(8))
+    assert np.abs(xs4).max() > 5.0                       # the episodes do reach the walls and halls
+    np.testing.assert_array_equal(xs4, xs8)

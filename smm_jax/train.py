@@ -180,13 +180,13 @@ def make_train(cfg: config_lib.Config, env=None):
 
     # ---- one update: sample -> fit q -> fit d -> pseudo-reward -> SAC step ----------------------
     @jax.named_scope("smm.update")
-    def update(ts: TrainState, rows_and_key):
-        """``rows_and_key``: (the batch's replay rows, drawn for all of a step's updates at once, a key)."""
-        idx, key = rows_and_key
+    def update(ts: TrainState, draws):
+        """``draws``: (the batch's replay rows, a key, q's noise), the rows and the noise drawn for
+        all of a step's updates at once."""
+        idx, key, q_noise = draws
         b = replay.take(ts.buffer, idx)
         s, z = b[c.reward_state], b["z"]     # q(s|z) and d(z|s) score s (released) or s'
-        k_q, key = jax.random.split(key) if cfg.density.kind == "vae" else (None, key)
-        q_state, log_q, gain, m_q = density.fit(ts.q, ts.visits, s, z, k_q)
+        q_state, log_q, gain, m_q = density.fit(ts.q, ts.visits, s, z, q_noise)
         d_state, log_d, m_d = fit_d(ts.d, s, z)
         r, terms = smm_reward(b["r_env"], log_q, log_d, log_pz, c)
         bonus_state, m_b = ts.bonus, {}
@@ -205,18 +205,26 @@ def make_train(cfg: config_lib.Config, env=None):
 
     def no_updates(ts: TrainState):
         if "update" not in shapes:
-            shapes["update"] = jax.eval_shape(lambda t: update(t, (jnp.zeros(B, jnp.int32), t.rng))[1], ts)
+            shapes["update"] = jax.eval_shape(
+                lambda t: update(t, jax.tree.map(lambda x: x[0], step_draws(t.rng, t.rng)))[1], ts)
         return ts, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes["update"])
+
+    def step_draws(k_rows, key, buffer=None):
+        """The U updates' (rows, keys, q's noise), each drawn once for all of them (the replay
+        does not change during the updates): each random draw inside the loop would be a few small
+        kernels per update (on a CPU, threefry is a loop of them). Without a buffer: rows 0."""
+        idx = jnp.zeros((U, B), jnp.int32) if buffer is None else replay.rows(buffer, k_rows, (U, B))
+        if cfg.density.kind == "vae":
+            key, k_noise = jax.random.split(key)
+            return idx, jax.random.split(key, U), density.noise(k_noise, U, B)
+        return idx, jax.random.split(key, U), None
 
     def updates(ts: TrainState):
         if U == 0:   # updates switched off (benchmarks: trainer overhead over the raw env)
             return no_updates(ts)
         rng, k_rows, key = jax.random.split(ts.rng, 3)
         ts, zeros = no_updates(ts.replace(rng=rng))
-        # Every update's batch rows in one draw (the replay does not change during the updates):
-        # on a GPU each random draw inside the loop is a few small kernels per update.
-        idx = replay.rows(ts.buffer, k_rows, (U, B))
-        ts, total = summed_scan(update, ts, zeros, (idx, jax.random.split(key, U)), like=key)
+        ts, total = summed_scan(update, ts, zeros, step_draws(k_rows, key, ts.buffer), like=key)
         return ts, jax.tree.map(lambda v: v / U, total)
 
     def step(ts: TrainState):

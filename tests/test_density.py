@@ -32,7 +32,7 @@ def _fit_vae(z_mode, steps=300):
 
     from smm_jax.density import vae
 
-    init, update, log_prob = vae.make((0, 1), None, 2, 32, 4, 0.5, 1e-2, layers=2, z_mode=z_mode)
+    init, update, log_prob, _ = vae.make((0, 1), None, 2, 32, 4, 0.5, 1e-2, layers=2, z_mode=z_mode)
     s = jnp.array([[3.0, 0.0], [0.0, 3.0]] * 32)
     z = jnp.array([0, 1] * 32)
     st = init(jax.random.key(0))

@@ -64,8 +64,10 @@ def _scale(axes, grid: Grid | None, s):
 
 def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta, learning_rate,
          layers: int = 2, z_mode: str = "reconstruct"):
-    """(init, update, log_prob) of a VAE over observation ``axes`` (scaled by ``grid``).
-    ``log_prob(state, s, z, key=None)``: a sampled code with a key, the mean code without."""
+    """(init, update, log_prob, noise) of a VAE over observation ``axes`` (scaled by ``grid``).
+    ``update(state, s, z, eps)`` and ``log_prob(state, s, z, eps=None)`` take the code's noise
+    ``eps`` (batch, code) or a key to draw it from; ``log_prob`` without one scores the mean code.
+    ``noise(key, shape)`` draws standard normal noise for ``shape`` batches' codes at once."""
     condition = z_mode == "condition"
     width = len(axes) + (0 if condition else num_skills)
     net = VAE(hidden, code, width, layers, condition)
@@ -79,22 +81,29 @@ def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta,
         params = net.init(key, jnp.zeros((1, width)), jnp.zeros((1, num_skills)), jnp.zeros((1, code)))
         return VAEState(params, opt.init(params))
 
-    def loss(params, x, z1, key):
-        recon, mu, logvar = net.apply(params, x, z1, jax.random.normal(key, x.shape[:-1] + (code,)))
+    def noise(key, shape):
+        return jax.random.normal(key, tuple(shape) + (code,))
+
+    def eps_of(eps, x):
+        """``eps`` itself, or noise drawn from it when it is a key."""
+        is_key = jax.dtypes.issubdtype(eps.dtype, jax.dtypes.prng_key)
+        return noise(eps, x.shape[:-1]) if is_key else eps
+
+    def loss(params, x, z1, eps):
+        recon, mu, logvar = net.apply(params, x, z1, eps)
         mse = jnp.mean((recon - x) ** 2)               # over the batch and the dims, as released
         kl = -0.5 * jnp.sum(1 + logvar - mu ** 2 - jnp.exp(logvar), -1)
         return mse + beta * jnp.mean(kl), mse
 
-    def update(st: VAEState, s, z, key):
+    def update(st: VAEState, s, z, eps):
         x, z1 = inputs(s, z)
-        params, o, l, mse = optim.step(loss, opt, st.params, st.opt, x, z1, key)
+        params, o, l, mse = optim.step(loss, opt, st.params, st.opt, x, z1, eps_of(eps, x))
         return VAEState(params, o), {"vae_loss": l, "vae_mse": mse}
 
-    def log_prob(st: VAEState, s, z, key=None):
+    def log_prob(st: VAEState, s, z, eps=None):
         x, z1 = inputs(s, z)
-        shape = x.shape[:-1] + (code,)
-        eps = jnp.zeros(shape) if key is None else jax.random.normal(key, shape)
+        eps = jnp.zeros(x.shape[:-1] + (code,)) if eps is None else eps_of(eps, x)
         recon, _, _ = net.apply(st.params, x, z1, eps)
         return -jnp.sum((recon - x) ** 2, -1)
 
-    return init, update, log_prob
+    return init, update, log_prob, noise

@@ -19,7 +19,6 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from smm_jax import noise as noise_lib
 from smm_jax import optim
 from smm_jax.density.histogram import Grid
 
@@ -82,8 +81,8 @@ def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta,
         params = net.init(key, jnp.zeros((1, width)), jnp.zeros((1, num_skills)), jnp.zeros((1, code)))
         return VAEState(params, opt.init(params))
 
-    def noise(key, shape):   # threefry unrolled (smm_jax.noise): jax's rolled loop is slow on a CPU
-        return noise_lib.normal(key, tuple(shape) + (code,))
+    def noise(key, shape):
+        return jax.random.normal(key, tuple(shape) + (code,))
 
     def eps_of(eps, x):
         """``eps`` itself, or noise drawn from it when it is a key."""

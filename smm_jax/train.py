@@ -216,18 +216,18 @@ def make_train(cfg: config_lib.Config, env=None):
     def no_updates(ts: TrainState):
         if "update" not in shapes:
             shapes["update"] = jax.eval_shape(
-                lambda t: update(t, jax.tree.map(lambda x: x[0], step_draws(t.rng, t.rng)))[1], ts)
+                lambda t: update(t, jax.tree.map(lambda x: x[0], step_draws(t.rng, t.rng, n=1)))[1], ts)
         return ts, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes["update"])
 
-    def step_draws(k_rows, key, buffer=None):
-        """The U updates' (rows, keys, q's noise), each drawn once for all of them (the replay
+    def step_draws(k_rows, key, buffer=None, n=U):
+        """The n updates' (rows, keys, q's noise), each drawn once for all of them (the replay
         does not change during the updates): each random draw inside the loop would be a few small
         kernels per update (on a CPU, threefry is a loop of them). Without a buffer: rows 0."""
-        idx = jnp.zeros((U, B), jnp.int32) if buffer is None else replay.rows(buffer, k_rows, (U, B))
+        idx = jnp.zeros((n, B), jnp.int32) if buffer is None else replay.rows(buffer, k_rows, (n, B))
         if cfg.density.kind == "vae":
             key, k_noise = jax.random.split(key)
-            return idx, jax.random.split(key, U), density.noise(k_noise, U, B)
-        return idx, jax.random.split(key, U), None
+            return idx, jax.random.split(key, n), density.noise(k_noise, n, B)
+        return idx, jax.random.split(key, n), None
 
     def updates(ts: TrainState):
         if U == 0:   # updates switched off (benchmarks: trainer overhead over the raw env)

@@ -15,7 +15,7 @@ Contract every env here keeps (the trainer relies on nothing else):
     observation that q(s|z) and d(z|s) look at) and ``density_bounds`` ((low, high), one pair per axis).
     An env from elsewhere may leave any of them out (see ``smm_jax.env_spec``);
   * optionally a class attribute ``DEFAULTS``: the trainer's config defaults on this env, as dotted
-    keys (``smm_jax.config.default_config`` applies them before the method's).
+    keys (``smm_jax.configure`` applies them before the method's).
 This package imports nothing from ``smm_jax``.
 """
 from __future__ import annotations

@@ -86,7 +86,7 @@ def ant_star_xml(star: Star, jacobian: str = "dense") -> str:
 class AntStar(StarPipelineEnv):
     """Ant in the star maze; see the module docstring."""
 
-    # The trainer's defaults on this env (dotted config keys; smm_jax.config.default_config applies them):
+    # The trainer's defaults on this env (dotted config keys; smm_jax.configure applies them):
     # App. D's reward scale for the Ant, 5000-step epochs (10 episodes of 500 steps), 500k env steps.
     DEFAULTS = {"smm.reward_scale": 25.0, "train.steps_per_epoch": 5000, "train.total_env_steps": 500_000}
 

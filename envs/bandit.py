@@ -17,7 +17,7 @@ import envs as _envs
 
 class Bandit(Env):
     num_goals = 0
-    # The trainer's defaults on this env (dotted config keys; smm_jax.config.default_config applies them):
+    # The trainer's defaults on this env (dotted config keys; smm_jax.configure applies them):
     # two skills (one per arm), one bin per state, small nets.
     DEFAULTS = {"smm.num_skills": 2, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
                 "train.total_env_steps": 10_000, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)}

@@ -135,7 +135,7 @@ def fetch_xml(timestep: float, iterations: int, ls_iterations: int, kp: float, k
 class FetchTable(KinematicInit, PipelineEnv):
     """Two-finger gripper, block and table; see the module docstring."""
 
-    # The trainer's defaults on this env (dotted config keys; smm_jax.config.default_config applies them):
+    # The trainer's defaults on this env (dotted config keys; smm_jax.configure applies them):
     # App. D.2: VAE density on the block xyz; reward scale 1 (not given in the paper; at 10 the
     # action penalty -||a||^2 would dominate every other term); 8 envs x 50-step episodes per epoch.
     DEFAULTS = {"density.kind": "vae", "density.bin_width": 0.05, "smm.reward_scale": 1.0,

@@ -50,7 +50,7 @@ def _num(v, lo=0.0, hi=float("inf")) -> bool:
 class PointStar(Env):
     """Point mass in the star maze; see the module docstring."""
 
-    # The trainer's defaults on this env (dotted config keys; smm_jax.config.default_config applies them):
+    # The trainer's defaults on this env (dotted config keys; smm_jax.configure applies them):
     # the paper's App. D reward scale, 8 envs, and a 20k-step budget that runs in minutes on a CPU.
     DEFAULTS = {"smm.reward_scale": 10.0, "train.num_envs": 8, "train.total_env_steps": 20_000}
     radius = box2d_point.RADIUS

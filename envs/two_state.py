@@ -46,7 +46,7 @@ def state_marginal(p1, episode_length: int | None = None, start: int = 0) -> np.
 class TwoState(Env):
     """Fig. 5's MDP as a brax env; see the module docstring."""
 
-    # The trainer's defaults on this env (dotted config keys; smm_jax.config.default_config applies them):
+    # The trainer's defaults on this env (dotted config keys; smm_jax.configure applies them):
     # one skill (Fig. 5 is about the state marginal of one policy), one bin per state, small nets.
     DEFAULTS = {"smm.num_skills": 1, "smm.reward_scale": 1.0, "density.bin_width": 1.0,
                 "train.total_env_steps": 20_000, "sac.hidden": (64, 64), "smm.disc_hidden": (64, 64)}

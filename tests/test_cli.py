@@ -46,7 +46,7 @@ def run(tmp_path_factory):
 
 
 def _tiny_config(sets):
-    from smm_jax.config import default_config, override
+    from smm_jax import default_config, override
 
     return override(default_config("two_state"), sets)
 
@@ -70,7 +70,7 @@ def _error_line(capsys) -> str:
 # --- train ---------------------------------------------------------------------------------------
 
 def test_train_writes_run_dir(run):
-    from smm_jax.config import default_config, from_dict, to_dict
+    from smm_jax import default_config, from_dict, to_dict
 
     names = {p.name for p in run.iterdir()}
     assert {"run.json", "config.json", "metrics.jsonl", "tb", "checkpoints", "heatmap.png", "curves.png"} <= names
@@ -320,7 +320,7 @@ def test_unreadable_config_file(tmp_path, capsys):
 
 
 def test_config_file_nested_and_dotted(tmp_path):
-    from smm_jax.config import default_config
+    from smm_jax import default_config
 
     cfg_args = cli.build_parser().parse_args(["train", "--config", str(tmp_path / "c.toml"),
                                               "--set", "smm.rl_coeff=0.5", "--steps", "4096"])

@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from smm_jax.config import ConfigError, default_config, override, to_dict
+from smm_jax import ConfigError, default_config, override, to_dict
 from smm_jax.config_file import load_config_file, parse_sets
 
 TOML = """\

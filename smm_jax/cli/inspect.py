@@ -10,7 +10,7 @@ from pathlib import Path
 from smm_jax.cli import UsageError, _heavy
 
 def _open_run(path):
-    from smm_jax.config import from_dict  # noqa: PLC0415
+    from smm_jax.configure import from_dict  # noqa: PLC0415
     from smm_jax.runs import RunDir  # noqa: PLC0415
     from smm_jax.env_spec import spec_of  # noqa: PLC0415
     from smm_jax.train import make_env  # noqa: PLC0415
@@ -128,7 +128,8 @@ def cmd_envs(args) -> int:
     sets = parse_sets(args.set)
     kwargs = {}
     if sets:
-        from smm_jax.config import EnvConfig, default_config, override  # noqa: PLC0415
+        from smm_jax.config import EnvConfig  # noqa: PLC0415
+        from smm_jax.configure import default_config, override  # noqa: PLC0415
 
         cfg = default_config(args.render)
         cfg = override(cfg.replace(env=EnvConfig(name=args.render)),
@@ -153,4 +154,5 @@ def cmd_envs(args) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
+
 

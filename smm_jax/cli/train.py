@@ -15,7 +15,7 @@ from smm_jax.cli import EXIT_INTERRUPTED, EXIT_NONFINITE, QUICK_STEPS, UsageErro
 
 def build_config(args):
     """The resolved config of a new run: env/method defaults, then --config, --set, --steps, --seed."""
-    from smm_jax.config import default_config, override  # noqa: PLC0415
+    from smm_jax.configure import default_config, override  # noqa: PLC0415
     from smm_jax.config_file import load_config_file, parse_sets  # noqa: PLC0415
 
     file_values = load_config_file(args.config) if args.config else {}
@@ -56,7 +56,8 @@ def cmd_train(args, hooks=None) -> int:
 
     from smm_jax import checkpoint  # noqa: PLC0415
     from smm_jax import runner as runner_lib  # noqa: PLC0415
-    from smm_jax.config import from_dict, to_dict  # noqa: PLC0415
+    from smm_jax.config import to_dict  # noqa: PLC0415
+    from smm_jax.configure import from_dict  # noqa: PLC0415
     from smm_jax.runs import MetricsLog, RunDir, TensorBoard, jsonable  # noqa: PLC0415
     from smm_jax.runs import progress as progress_lib  # noqa: PLC0415
     from smm_jax.train import make_train  # noqa: PLC0415

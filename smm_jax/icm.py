@@ -25,9 +25,6 @@ from smm_jax import optim
 from smm_jax.networks import MLP
 
 
-VARIANTS = ("released", "pathak")
-
-
 class ICMNet(nn.Module):
     hidden: tuple
     embed: int

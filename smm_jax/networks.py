@@ -12,7 +12,6 @@ import jax
 import jax.numpy as jnp
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
-INITS = ("rlkit", "flax")
 POLICY_LAST, CRITIC_LAST = 1e-3, 3e-3   # rlkit's init_w: TanhGaussianPolicy, Mlp (Q, V, d)
 
 

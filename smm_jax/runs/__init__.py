@@ -1,7 +1,7 @@
 """Run directories: what a training run leaves on disk, and how to read it back.
 
     <run>/run.json          what ran: seeds, env, method, epochs, status, command line (marks a run dir)
-    <run>/config.json       the resolved config (``config.to_dict``), for ``config.from_dict``
+    <run>/config.json       the resolved config (``config.to_dict``), for ``smm_jax.from_dict``
     <run>/metrics.jsonl     one JSON object per epoch per seed ("seed", "epoch", metrics; NaN -> null)
     <run>/tb/               TensorBoard event files (scalars per seed)
     <run>/checkpoints/      orbax checkpoints epoch_<NNNNNN> of the whole TrainState (smm_jax.checkpoint)

@@ -6,12 +6,13 @@ nothing here knows an env. An env's defaults and options meet the config in ``sm
 Numbers a sweep may vary (learning rates, coefficients, reward scale) are pytree leaves, so
 ``jax.vmap`` can sweep them like seeds (see ``stack``); sizes and switches are static fields.
 Every field is reachable by a dotted key, e.g. ``override(cfg, {"smm.num_skills": 8})``, which is
-also what the CLI's ``--set smm.num_skills=8`` does.
+also what the CLI's ``--set smm.num_skills=8`` does; ``smm-jax keys`` and docs/config.md list them.
 """
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 from typing import Any, Mapping
 
 import jax
@@ -20,7 +21,7 @@ import numpy as np
 import yaml
 
 from smm_jax.schema import (SECTIONS, BonusConfig, Config, DensityConfig, EnvConfig, SACConfig,  # noqa: F401
-                            SMMConfig, TrainConfig)
+                            SMMConfig, TrainConfig, allowed)
 from smm_jax.validate import ConfigError, _concrete, check, validate  # noqa: F401 (config.validate: the API)
 
 _METHOD = next(f for f in dataclasses.fields(Config) if f.name == "method")
@@ -161,3 +162,47 @@ def _is_leaf(cfg: Config, key: str) -> bool:
             return f.metadata.get("pytree_node", True)
     return False
 
+
+def rows(cfg: Config | None = None, env_options: Mapping | None = None) -> list[tuple[str, str, str, bool, str]]:
+    """(key, default, allowed, leaf, help) per key, from the fields' declarations; defaults from
+    ``cfg`` when given (default: the declarations'), one ``env.OPTION`` row per ``env_options``
+    (default: one row that stands for them all)."""
+    cfg = Config() if cfg is None else cfg
+    top = {f.name: f for f in dataclasses.fields(cfg)}
+    env_f = {f.name: f for f in dataclasses.fields(cfg.env)}
+    out = [("method", cfg.method, allowed(top["method"]), False, top["method"].metadata["help"]),
+           ("env.name", cfg.env.name, "", False, env_f["name"].metadata["help"])]
+    if env_options is None:
+        out.append(("env.OPTION", "", "", False, env_f["options"].metadata["help"]))
+    else:
+        set_ = cfg.env.kwargs()
+        out += [(f"env.{k}", _shown(set_.get(k, v)), "", False, f"an option of {cfg.env.name}")
+                for k, v in env_options.items()]
+    for section in SECTIONS:
+        sub = getattr(cfg, section)
+        out += [(f"{section}.{f.name}", _shown(getattr(sub, f.name)), allowed(f), f.metadata["pytree_node"],
+                 f.metadata["help"]) for f in dataclasses.fields(sub)]
+    return out
+
+
+def _shown(v) -> str:
+    """A value as ``--set`` takes it: lists for tuples, true / false / null."""
+    if isinstance(v, str):
+        return v
+    return json.dumps(list(v) if isinstance(v, tuple) else _plain(v)).replace('"', "")
+
+
+def markdown() -> str:
+    """docs/config.md: every key with its default, what it allows and its help (``smm-jax keys --markdown``)."""
+    lines = ["# Config keys", "",
+             "Every key of the config, as `--set KEY=VALUE` and config files take it. Generated from the",
+             "fields' declarations (`smm_jax/schema.py`) by `smm-jax keys --markdown > docs/config.md`;",
+             "`tests/test_config.py` checks it is up to date. The defaults are the declarations'; each env's",
+             "`DEFAULTS` and each method's presets (`smm_jax/methods.py`) change some of them",
+             "(`smm-jax keys --env NAME --method M` shows the result, with the env's options). *sweep*:",
+             "a pytree leaf, which `config.stack` can vary across one vmapped program.", "",
+             "| key | default | allowed | sweep | help |", "|---|---|---|---|---|"]
+    for key, default, allow, leaf, help_ in rows():
+        cell = f"`{default}`" if default != "" else ""
+        lines.append(f"| `{key}` | {cell} | {allow} | {'yes' if leaf else ''} | {help_.replace('|', chr(92) + '|')} |")
+    return "\n".join(lines) + "\n"

@@ -4,8 +4,8 @@
 seed (``config.stack``). ``static(...)`` declares a size or a switch: a static field, part of the
 compiled program. Either takes the field's allowed values, ``choices=(...)``, or its range, ``ge``,
 ``gt``, ``le`` (on each item of a list field). ``smm_jax.validate`` checks every field against its
-declaration, and ``allowed`` words it for error messages; checks that tie fields together stay
-explicit code in ``validate``.
+declaration, ``allowed`` words it for error messages, and ``config.markdown`` lists the fields for
+docs/config.md; checks that tie fields together stay explicit code in ``validate``.
 """
 from __future__ import annotations
 

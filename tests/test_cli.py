@@ -242,6 +242,25 @@ def test_plot_formats_and_comparison(run, tmp_path, capsys):
     assert "no such directory" in _error_line(capsys)
 
 
+def test_keys_lists_the_declarations(capsys):
+    """`smm-jax keys`: every key with its default, allowed values and help, from the declarations;
+    with --env, that env's defaults and options; --markdown is docs/config.md."""
+    from smm_jax import config
+
+    assert cli.main(["keys"]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("density.kind "))
+    assert " histogram " in line and "the density model q(s|z)" in line and "one of histogram, vae" in line
+    assert len(out.splitlines()) == len(config.rows())
+    assert cli.main(["keys", "--env", "two_state", "--method", "sac"]) == 0
+    out = capsys.readouterr().out
+    assert any(x.startswith("env.start_state ") for x in out.splitlines())
+    assert next(x for x in out.splitlines() if x.startswith("smm.num_skills ")).split()[1] == "1"
+    assert cli.main(["keys", "--markdown"]) == 0
+    assert capsys.readouterr().out == config.markdown()
+    assert "smm-jax keys" in cli.build_parser()._subparsers._group_actions[0].choices["train"].format_help()
+
+
 def test_envs_lists_and_renders(tmp_path, capsys):
     import envs
 

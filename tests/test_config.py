@@ -110,3 +110,12 @@ print("plain")
                          env={**__import__("os").environ, "PYTHONPATH": str(root)})
     assert out.returncode == 0 and out.stdout.strip() == "plain", out.stderr[-2000:]
 
+
+def test_docs_config_md_is_current():
+    """docs/config.md is generated from the declarations: `smm-jax keys --markdown > docs/config.md`."""
+    import pathlib
+
+    from smm_jax import config
+
+    doc = pathlib.Path(__file__).resolve().parents[1] / "docs" / "config.md"
+    assert doc.read_text() == config.markdown(), "regenerate: smm-jax keys --markdown > docs/config.md"

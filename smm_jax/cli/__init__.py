@@ -1,4 +1,4 @@
-"""The ``smm-jax`` command: train, eval, plot, envs.
+"""The ``smm-jax`` command: train, eval, plot, envs, keys.
 
     smm-jax train [--env point_star] [--method smm|sac] [--config FILE] [--set key=value ...]
                   [--seeds N | --seed S] [--steps N] [--out DIR] [--overwrite] [--resume DIR]
@@ -6,9 +6,10 @@
     smm-jax eval RUN_DIR [--episodes N] [--render] [--seed S]
     smm-jax plot RUN_DIR [RUN_DIR ...] [--format png|svg|pdf] [--out FILE]
     smm-jax envs [--render NAME] [--out FILE] [--set env.option=value ...]
+    smm-jax keys [--env NAME] [--method M] [--markdown]
 
 The commands live in ``train`` (a run: config, loop, checkpoints, pictures) and ``inspect`` (eval,
-plot, envs: reading run directories and envs); this module holds the parser and the error
+plot, envs, keys: reading run directories, envs and the config's declarations); this module holds the parser and the error
 handling they share. A user mistake (unknown env or config key, bad value, unreadable config file, a run directory that
 cannot be used) is one line ``smm-jax: error: ...`` on stderr and exit code 2, and leaves files on
 disk as they were. A non-finite loss stops training after that epoch with exit code 3.
@@ -83,11 +84,11 @@ def _setup_compile_cache():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from smm_jax.cli.inspect import cmd_envs, cmd_eval, cmd_plot  # noqa: PLC0415
+    from smm_jax.cli.inspect import cmd_envs, cmd_eval, cmd_keys, cmd_plot  # noqa: PLC0415
     from smm_jax.cli.train import cmd_train  # noqa: PLC0415
 
     p = _Parser(prog="smm-jax", description="State Marginal Matching in JAX: train, evaluate and plot runs.")
-    sub = p.add_subparsers(dest="command", metavar="{train,eval,plot,envs}", parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", metavar="{train,eval,plot,envs,keys}", parser_class=_Parser)
     sub.required = True
 
     t = sub.add_parser("train", help="train a run (or --resume one)",
@@ -97,7 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--method", choices=METHODS, help="smm (default), sac, or a baseline: count, pseudocount, icm")
     t.add_argument("--config", metavar="FILE", help="config file (.toml, .yaml, .json): dotted keys or sections")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
-                   help="override a config key, e.g. --set smm.num_skills=8 (repeatable)")
+                   help="override a config key, e.g. --set smm.num_skills=8 (repeatable; `smm-jax keys` lists "
+                        "the keys with their defaults, allowed values and help)")
     seeds = t.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", type=int, metavar="N", help="N seeds (train.seed, +1, ...) as one vmapped program")
     seeds.add_argument("--seed", type=int, metavar="S", help="the seed (train.seed)")
@@ -134,6 +136,14 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--out", metavar="FILE", help="picture file for --render (default NAME.png)")
     v.add_argument("--set", action="append", metavar="OPTION=VALUE", default=[], help="env option for --render")
     v.set_defaults(func=cmd_envs)
+
+    k = sub.add_parser("keys", help="list the config keys: default, allowed values, help",
+                       description="Every config key that --set and --config take, from the fields' declarations "
+                                   "(smm_jax/schema.py): its default, the values it allows and what it does.")
+    k.add_argument("--env", help="show this env's defaults and its options (env.OPTION keys)")
+    k.add_argument("--method", choices=METHODS, help="show this method's defaults")
+    k.add_argument("--markdown", action="store_true", help="the declarations' table, as docs/config.md")
+    k.set_defaults(func=cmd_keys)
     return p
 
 

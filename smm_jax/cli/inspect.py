@@ -1,5 +1,5 @@
-"""``smm-jax eval``, ``plot`` and ``envs``: read a run directory's config and checkpoints (or an
-env's options) and report on them."""
+"""``smm-jax eval``, ``plot``, ``envs`` and ``keys``: read a run directory's config and checkpoints
+(or an env's options, or the config's declarations) and report on them."""
 from __future__ import annotations
 
 import contextlib
@@ -156,3 +156,29 @@ def cmd_envs(args) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
+
+# ---------------------------------------------------------------------------------------------
+# keys
+
+def cmd_keys(args) -> int:
+    from smm_jax import config  # noqa: PLC0415
+
+    if args.markdown:
+        if args.env or args.method:
+            raise UsageError("--markdown lists the declarations' defaults; drop --env / --method")
+        print(config.markdown(), end="")
+        return 0
+    cfg = opts = None
+    if args.env or args.method:
+        import envs  # noqa: PLC0415
+
+        from smm_jax.configure import default_config  # noqa: PLC0415
+
+        cfg = default_config(args.env or "point_star", args.method or "smm")
+        opts = envs.options(cfg.env.name)
+    rows = config.rows(cfg, opts)
+    width = max(len(r[0]) for r in rows)
+    for key, default, allow, leaf, help_ in rows:
+        notes = "; ".join(x for x in (allow, "sweep" if leaf else "") if x)
+        print(f"{key:<{width}}  {default or '-':<12}  {help_}" + (f" [{notes}]" if notes else ""))
+    return 0

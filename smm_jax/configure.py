@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import envs
 from smm_jax import config as config_lib
-from smm_jax.config import Config
+from smm_jax.config import Config, EnvConfig
 from smm_jax.methods import METHOD_DEFAULTS
 
 
@@ -23,7 +23,7 @@ def configure(env: str = "point_star", method: str = "smm", overrides: Mapping[s
     """The config of ``method`` on env ``env``: the env's defaults, the method's, then ``overrides``.
     An unknown env raises EnvError listing the known ones; a bad key or value, ConfigError."""
     cls = envs.env_class(env)
-    cfg = override(Config(), {"method": method, "env.name": env}, validate_now=False)
+    cfg = config_lib.override(Config(env=EnvConfig(name=env)), {"method": method}, validate_now=False)
     cfg = override(cfg, getattr(cls, "DEFAULTS", {}), validate_now=False)
     cfg = override(cfg, METHOD_DEFAULTS[method], validate_now=False)
     return override(cfg, overrides or {}, validate_now)

@@ -1,5 +1,5 @@
-"""``smm-jax eval``, ``plot`` and ``envs``: read a run directory's config and checkpoints (or an
-env's options) and report on them."""
+"""``smm-jax eval``, ``plot``, ``envs`` and ``keys``: read a run directory's config and checkpoints
+(or an env's options, or the config's declarations) and report on them."""
 from __future__ import annotations
 
 import contextlib
@@ -10,7 +10,7 @@ from pathlib import Path
 from smm_jax.cli import UsageError, _heavy
 
 def _open_run(path):
-    from smm_jax.config import from_dict  # noqa: PLC0415
+    from smm_jax.configure import from_dict  # noqa: PLC0415
     from smm_jax.runs import RunDir  # noqa: PLC0415
     from smm_jax.env_spec import spec_of  # noqa: PLC0415
     from smm_jax.train import make_env  # noqa: PLC0415
@@ -128,7 +128,8 @@ def cmd_envs(args) -> int:
     sets = parse_sets(args.set)
     kwargs = {}
     if sets:
-        from smm_jax.config import EnvConfig, default_config, override  # noqa: PLC0415
+        from smm_jax.config import EnvConfig  # noqa: PLC0415
+        from smm_jax.configure import default_config, override  # noqa: PLC0415
 
         cfg = default_config(args.render)
         cfg = override(cfg.replace(env=EnvConfig(name=args.render)),
@@ -154,3 +155,30 @@ def cmd_envs(args) -> int:
 
 # ---------------------------------------------------------------------------------------------
 
+
+
+# ---------------------------------------------------------------------------------------------
+# keys
+
+def cmd_keys(args) -> int:
+    from smm_jax import config  # noqa: PLC0415
+
+    if args.markdown:
+        if args.env or args.method:
+            raise UsageError("--markdown lists the declarations' defaults; drop --env / --method")
+        print(config.markdown(), end="")
+        return 0
+    cfg = opts = None
+    if args.env or args.method:
+        import envs  # noqa: PLC0415
+
+        from smm_jax.configure import default_config  # noqa: PLC0415
+
+        cfg = default_config(args.env or "point_star", args.method or "smm")
+        opts = envs.options(cfg.env.name)
+    rows = config.rows(cfg, opts)
+    width = max(len(r[0]) for r in rows)
+    for key, default, allow, leaf, help_ in rows:
+        notes = "; ".join(x for x in (allow, "sweep" if leaf else "") if x)
+        print(f"{key:<{width}}  {default or '-':<12}  {help_}" + (f" [{notes}]" if notes else ""))
+    return 0

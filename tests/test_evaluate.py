@@ -11,13 +11,15 @@ def test_target_distribution_and_distances_on_the_star_grid():
     from smm_jax.evaluate import distances_to_target, hall_fractions, target_distribution
     from smm_jax.env_spec import spec_of
 
-    cfg = override(default_config("point_star"), {"density.bin_width": 0.25})   # halls cut finely
+    # halls cut finely, so some cells lie wholly inside a goal's free half-disc
+    cfg = override(default_config("point_star"), {"density.bin_width": 0.125})
     env = envs.make("point_star")
     grid = spec_of(cfg, env).grid
     p = np.asarray(target_distribution(cfg, env, grid))
     assert p.sum() == pytest.approx(1.0, rel=1e-5)
     # a goal's states are exp(reward_scale * 1/3) times likelier than other free states; walls get 0
-    full = np.median(p[p > 0])                    # a cell wholly in free space, away from the goals
+    vals, counts = np.unique(p[p > 0], return_counts=True)
+    full = vals[np.argmax(counts)]                # the commonest: a cell wholly in free space, off the goals
     assert p.max() / full == pytest.approx(np.exp(10.0 / 3), rel=1e-4)
     assert p.min() == 0.0 and float(np.sum(p > 0)) < p.size
     tv, kl = distances_to_target(jnp.asarray(p), jnp.asarray(p))

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from smm_jax import config as config_lib
-from smm_jax import configure
+from smm_jax.configure import override as configure_override
 from smm_jax.config_file import parse_sets
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -100,6 +100,6 @@ def with_sets(args, cfg: config_lib.Config) -> config_lib.Config:
     if not args.sets:
         return cfg
     try:
-        return configure.override(cfg, args.sets)
+        return configure_override(cfg, args.sets)
     except config_lib.ConfigError as e:
         args.parser.error(f"--set: {e}")

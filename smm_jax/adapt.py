@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from smm_jax import config as config_lib
-from smm_jax import configure
+from smm_jax.configure import override as configure_override
 from smm_jax import history as history_lib
 from smm_jax.evaluate import make_rollout
 from smm_jax.methods import SAC_REWARD
@@ -98,7 +98,7 @@ def finetune_config(cfg: config_lib.Config, goal: int, episodes: int, num_envs: 
         raise config_lib.ConfigError(f"goal must be in [0, {env.num_goals}) for {cfg.env.name}; got {goal}")
     probs = [1.0 if i == goal else 0.0 for i in range(env.num_goals)]
     over = finetune_overrides(cfg, episodes, num_envs, episode_length or env.default_episode_length)
-    return configure.override(cfg, {"env.goal_probs": probs, **over})
+    return configure_override(cfg, {"env.goal_probs": probs, **over})
 
 
 def graft(ts, trained, z_logits, key):

@@ -28,10 +28,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.common import add_record_option, parse_sets, record  # noqa: E402
-from benchmarks.million_steps import million_sets  # noqa: E402
-from smm_jax import default_config, override  # noqa: E402
-from smm_jax.train import warmup_steps  # noqa: E402
+from benchmarks.common import add_record_option, parse_sets, record
+from benchmarks.million_steps import million_sets
+from smm_jax import default_config, override
+from smm_jax.train import warmup_steps
 
 SMALL = {"density.kind": "histogram", "train.num_envs": 16, "train.updates_per_env_step": 1 / 16,
          "train.batch_size": 128, "sac.hidden": [256, 256], "smm.disc_hidden": [256, 256],

@@ -32,12 +32,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import numpy as np
 
-import envs  # noqa: E402
-from benchmarks.common import record  # noqa: E402
-from envs.ant_star import SOLVERS  # noqa: E402
+import envs
+from benchmarks.common import record
+from envs.ant_star import SOLVERS
 
 
 def parse_setting(spec: str) -> dict:
@@ -165,7 +165,7 @@ def measure(opts, a, ref_step=None):
         if gap > 1e-2 * max(float(np.abs(np.asarray(own)).max()), 1.0):
             print(f"warning: a step from a saved state is {gap:.3g} from the rollout's", flush=True)
     if a.throughput_n:
-        from benchmarks.env_throughput import measure as throughput  # noqa: PLC0415
+        from benchmarks.env_throughput import measure as throughput
         r["throughput"] = [throughput(env, n, a.throughput_steps, 2) for n in a.throughput_n]
     return r
 

@@ -21,10 +21,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import jax  # noqa: E402
+import jax
 
-from benchmarks.common import add_record_option, record  # noqa: E402
-from smm_jax import default_config, make_train, override  # noqa: E402
+from benchmarks.common import add_record_option, record
+from smm_jax import default_config, make_train, override
 
 
 def lower_compile(fn, *args):

@@ -18,12 +18,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
+import jax
+import jax.numpy as jnp
 
-import envs  # noqa: E402  (before brax's envs, so mujoco.mjx's warp notice stays quiet)
-from brax import envs as brax_envs  # noqa: E402
-from benchmarks.common import add_record_option, record, timed  # noqa: E402
+import envs  # before brax's envs, so mujoco.mjx's warp notice stays quiet
+from brax import envs as brax_envs
+from benchmarks.common import add_record_option, record, timed
 
 
 def build(spec):

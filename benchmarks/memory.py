@@ -19,11 +19,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import numpy as np
 
-from benchmarks.common import add_record_option, record  # noqa: E402
-from smm_jax import default_config, make_train, override, vmap_epoch  # noqa: E402
+from benchmarks.common import add_record_option, record
+from smm_jax import default_config, make_train, override, vmap_epoch
 
 
 def nbytes(tree) -> int:

@@ -19,10 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import jax  # noqa: E402
+import jax
 
-from benchmarks.common import add_record_option, record  # noqa: E402
-from smm_jax import default_config, make_train, override, vmap_epoch  # noqa: E402
+from benchmarks.common import add_record_option, record
+from smm_jax import default_config, make_train, override, vmap_epoch
 
 
 def million_sets(n: int, steps_per_epoch: int = 10_000, steps: int = 1_000_000, hidden: int = 300,

@@ -21,11 +21,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import jax  # noqa: E402
+import jax
 
-from benchmarks.common import add_record_option, record  # noqa: E402
-from benchmarks.env_throughput import build, measure  # noqa: E402
-from smm_jax import default_config, make_train, override  # noqa: E402
+from benchmarks.common import add_record_option, record
+from benchmarks.env_throughput import build, measure
+from smm_jax import default_config, make_train, override
 
 
 def trainer_rate(env_name, env, n, steps, repeats, method, updates_per_step=0):

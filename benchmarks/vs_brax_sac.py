@@ -33,14 +33,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import envs  # noqa: E402  (before brax's envs, so mujoco.mjx's warp notice stays quiet)
-from brax import envs as brax_envs  # noqa: E402
-from benchmarks.common import add_record_option, record  # noqa: E402
-from smm_jax import default_config, make_train, override  # noqa: E402
+import envs  # before brax's envs, so mujoco.mjx's warp notice stays quiet
+from brax import envs as brax_envs
+from benchmarks.common import add_record_option, record
+from smm_jax import default_config, make_train, override
 
 
 def _device_put_replicated(tree, devices):

@@ -31,8 +31,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.ab_trees import WORKER, _commit, _reply  # noqa: E402
-from benchmarks.common import add_record_option, record  # noqa: E402
+from benchmarks.ab_trees import WORKER, _commit, _reply
+from benchmarks.common import add_record_option, record
 
 # The released code's updates/s on the 2-core AMD EPYC VM (torch, 2 threads, its StarEnv, the
 # settings above); SMM with the histogram is not a configuration the release runs.

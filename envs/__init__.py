@@ -31,8 +31,8 @@ import warnings
 # MJX's JAX backend, which we use, does not need it, so keep it out of the CLI's output.
 with contextlib.redirect_stdout(io.StringIO()):
     import mujoco.mjx  # noqa: F401
-from brax import envs as _brax_envs  # noqa: E402
-from brax.envs.base import Wrapper  # noqa: E402
+from brax import envs as _brax_envs
+from brax.envs.base import Wrapper
 
 # name -> (module, class). Modules are imported when the env is first built.
 _REGISTRY: dict[str, tuple[str, str]] = {

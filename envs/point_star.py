@@ -80,7 +80,7 @@ class PointStar(Env):
               f"dynamics={'mjx' if dynamics == 'box2d' else 'box2d'!r} only)")
         self.dynamics = dynamics
         if dynamics == "mjx":
-            from envs.point_mjx import PointStarMJX  # noqa: PLC0415 (MJX model built only when asked for)
+            from envs.point_mjx import PointStarMJX  # MJX model built only when asked for
 
             self._mjx = PointStarMJX(num_halls=num_halls, hall_length=hall_length, goal_probs=goal_probs,
                                      episode_length=episode_length, obs_velocity=obs_velocity, **given)

@@ -18,7 +18,7 @@ def table_box(env: str):
 
 
 def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
-    from matplotlib.patches import Rectangle  # noqa: PLC0415
+    from matplotlib.patches import Rectangle
 
     fig, (ax,) = figures.figure()
     x = np.arange(0, episodes + 1)

@@ -91,7 +91,7 @@ def finetune_overrides(cfg: config_lib.Config, episodes: int, num_envs: int, epi
 def finetune_config(cfg: config_lib.Config, goal: int, episodes: int, num_envs: int = 1,
                     episode_length: int | None = None) -> config_lib.Config:
     """cfg for fine-tuning on goal ``goal`` alone: p*(s) puts all mass on that goal."""
-    import envs  # noqa: PLC0415
+    import envs
 
     env = envs.make(cfg.env.name, **cfg.env.kwargs())
     if not 0 <= goal < env.num_goals:

@@ -36,7 +36,7 @@ def _quiet_orbax():
 
 
 def _checkpointer():
-    import orbax.checkpoint as ocp  # noqa: PLC0415 (slow import; only when checkpointing)
+    import orbax.checkpoint as ocp  # slow import; only when checkpointing
 
     _quiet_orbax()
     return ocp.StandardCheckpointer()
@@ -137,7 +137,7 @@ def restore_latest(directory, abstract_state: Any, warn: Callable[[str], None] |
     for epoch, path in reversed(found):
         try:
             return epoch, path, restore(path, abstract_state)
-        except Exception as e:  # noqa: BLE001 (any reason a checkpoint cannot be read is reported)
+        except Exception as e:  # any reason a checkpoint cannot be read is reported
             why = _one_line(e)
             failures.append(f"{path.name}: {why}")
             if warn is not None:

@@ -37,18 +37,18 @@ def load_config_file(path) -> dict:
     try:
         text = raw.decode("utf-8")
         if kind == "TOML":
-            import tomllib  # noqa: PLC0415
+            import tomllib
 
             data = tomllib.loads(text)
         elif kind == "YAML":
-            import yaml  # noqa: PLC0415
+            import yaml
 
             data = yaml.safe_load(text)
         else:
             data = json.loads(text)
     except UnicodeDecodeError:
         raise ConfigError(f"--config {p}: not UTF-8 text") from None
-    except Exception as e:  # noqa: BLE001 (each loader has its own error type)
+    except Exception as e:  # each loader has its own error type
         msg = " ".join(str(e).split())
         raise ConfigError(f"--config {p}: malformed {kind}: {msg[:200]}") from None
     if data is None:

@@ -186,7 +186,7 @@ def evaluate_seeds(cfg, env, raw: dict, seeds: list[int], episodes: int = 16, se
     leading when there are several) and the mean over seeds. Returns (result, trajectories): result
     holds per seed and on average each group's coverage, goals reached, entropy and return (plus
     the visits per seed), and the grid; trajectories are the first seed's xy per group."""
-    import numpy as np  # noqa: PLC0415
+    import numpy as np
 
     ev = make_evaluate(cfg, env, episodes=episodes)
     run = jax.jit(ev, compiler_options=getattr(env, "compiler_options", None))   # the env's XLA options

@@ -26,11 +26,11 @@ class Runner:
     holding two copies), so a state passed to it must not be read afterwards."""
 
     def __init__(self, train, seeds: list[int], devices=None):
-        import jax  # noqa: PLC0415
-        import jax.numpy as jnp  # noqa: PLC0415
+        import jax
+        import jax.numpy as jnp
 
-        from smm_jax import parallel  # noqa: PLC0415
-        from smm_jax.train import vmap_epoch  # noqa: PLC0415
+        from smm_jax import parallel
+        from smm_jax.train import vmap_epoch
 
         self.train, self.seeds, self.n = train, list(seeds), len(seeds)
         opts = {"compiler_options": train.compiler_options}     # the env's XLA options, if any
@@ -50,13 +50,13 @@ class Runner:
             self.epoch = jax.jit(vmap_epoch(train.epoch), donate_argnums=0, **opts)
 
     def abstract(self):
-        import jax  # noqa: PLC0415
+        import jax
 
         init = self.train.init if self.n == 1 else jax.vmap(self.train.init)
         return jax.eval_shape(init, self.keys)
 
     def per_seed(self, tree):
-        import numpy as np  # noqa: PLC0415
+        import numpy as np
 
         host = {k: np.asarray(v) for k, v in tree.items()}
         if self.n == 1:
@@ -66,7 +66,7 @@ class Runner:
 
     def visits(self, ts):
         """(S, K, *grid.shape) visit counts of ``ts``; None when the run has no grid."""
-        import numpy as np  # noqa: PLC0415
+        import numpy as np
 
         if ts.visits is None:
             return None
@@ -102,7 +102,7 @@ class GracefulStop:
 
 
 def nonfinite_losses(host: dict, seeds: list[int]) -> list[str]:
-    import numpy as np  # noqa: PLC0415
+    import numpy as np
 
     bad = []
     for i, s in enumerate(seeds):
@@ -131,7 +131,7 @@ def run_epochs(runner: Runner, ts, start: int, num_epochs: int, *, save: Callabl
     Returns (ts, last epoch done, status, the seeds' non-finite losses): status is "done",
     "stopped" (``stop_after``), "nonfinite" or "interrupted". ``ts`` is donated to each epoch:
     the returned one is the last epoch's, and valid."""
-    import jax  # noqa: PLC0415
+    import jax
 
     hooks = hooks or Hooks()
     stop_at = num_epochs if hooks.stop_after is None else min(num_epochs, hooks.stop_after)

@@ -14,17 +14,17 @@ from flax import struct
 from smm_jax.methods import METHODS
 
 
-def _field(leaf: bool, default, help: str, choices=None, ge=None, gt=None, le=None):  # noqa: A002
+def _field(leaf: bool, default, help: str, choices=None, ge=None, gt=None, le=None):
     meta = {"help": help, "choices": choices, "ge": ge, "gt": gt, "le": le}
     return struct.field(pytree_node=leaf, default=default, metadata=meta)
 
 
-def leaf(default, help: str, **allowed):  # noqa: A002
+def leaf(default, help: str, **allowed):
     """A number a sweep may vary (a pytree leaf)."""
     return _field(True, default, help, **allowed)
 
 
-def static(default, help: str, **allowed):  # noqa: A002
+def static(default, help: str, **allowed):
     """A size, a switch or a name (static: part of the compiled program)."""
     return _field(False, default, help, **allowed)
 

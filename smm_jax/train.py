@@ -75,7 +75,7 @@ RESET_STREAM = 2   # fold_in(rng, RESET_STREAM): the keys of the fresh resets (1
 
 def make_env(cfg: config_lib.Config):
     """The env ``cfg.env`` names, built with its options."""
-    import envs  # noqa: PLC0415
+    import envs
 
     return envs.make(cfg.env.name, **cfg.env.kwargs())
 

@@ -14,9 +14,9 @@ import pytest
 
 pytest.importorskip("gymnasium_robotics")
 
-import envs  # noqa: E402
-from envs import fetch as F  # noqa: E402
-from envs import fetch_model  # noqa: E402
+import envs
+from envs import fetch as F
+from envs import fetch_model
 
 T = 50
 

@@ -59,7 +59,7 @@ def test_rlkit_init_of_the_q_heads_each_head_its_own_draw():
     x = (jnp.zeros((1, 3)), jnp.zeros((1, 2)), jnp.zeros((1, 1)))
     p = QEnsemble(HIDDEN, 2, "rlkit").init(jax.random.key(2), *x)["params"]["VmapMLP_0"]
     for head in range(2):
-        _check_rlkit([jax.tree.map(lambda a: a[head], d) for d in _dense(p)], CRITIC_LAST)   # noqa: B023
+        _check_rlkit([jax.tree.map(lambda a: a[head], d) for d in _dense(p)], CRITIC_LAST)
     assert not np.allclose(p["Dense_0"]["kernel"][0], p["Dense_0"]["kernel"][1])
 
 

@@ -44,24 +44,24 @@ class _Parser(argparse.ArgumentParser):
 # "Failed to import warp" to stdout when warp is absent; keep stdout for our own output.
 
 def _heavy():
-    import warnings  # noqa: PLC0415
+    import warnings
 
     warnings.filterwarnings("ignore", message="Brax System, piplines", category=UserWarning)
     with contextlib.redirect_stdout(io.StringIO()):
-        import jax  # noqa: F401, PLC0415
+        import jax  # noqa: F401
 
-        import envs  # noqa: F401, PLC0415
-        from smm_jax import config  # noqa: F401, PLC0415
-        from smm_jax import train  # noqa: F401, PLC0415
+        import envs  # noqa: F401
+        from smm_jax import config  # noqa: F401
+        from smm_jax import train  # noqa: F401
 
 
 def _user_errors() -> tuple:
     _heavy()
-    import envs  # noqa: PLC0415
+    import envs
 
-    from smm_jax.checkpoint import CheckpointError  # noqa: PLC0415
-    from smm_jax.config import ConfigError  # noqa: PLC0415
-    from smm_jax.runs import RunDirError  # noqa: PLC0415
+    from smm_jax.checkpoint import CheckpointError
+    from smm_jax.config import ConfigError
+    from smm_jax.runs import RunDirError
 
     return (UsageError, ConfigError, envs.EnvError, RunDirError, CheckpointError)
 
@@ -69,7 +69,7 @@ def _user_errors() -> tuple:
 def _setup_compile_cache():
     """A persistent XLA cache (re-running a config skips compiling); SMM_JAX_COMPILE_CACHE=DIR
     moves it, =0 turns it off; JAX_COMPILATION_CACHE_DIR, when set, wins."""
-    import jax  # noqa: PLC0415
+    import jax
 
     where = os.environ.get("SMM_JAX_COMPILE_CACHE")
     if where == "0" or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
@@ -84,8 +84,8 @@ def _setup_compile_cache():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from smm_jax.cli.inspect import cmd_envs, cmd_eval, cmd_keys, cmd_plot  # noqa: PLC0415
-    from smm_jax.cli.train import cmd_train  # noqa: PLC0415
+    from smm_jax.cli.inspect import cmd_envs, cmd_eval, cmd_keys, cmd_plot
+    from smm_jax.cli.train import cmd_train
 
     p = _Parser(prog="smm-jax", description="State Marginal Matching in JAX: train, evaluate and plot runs.")
     sub = p.add_subparsers(dest="command", metavar="{train,eval,plot,envs,keys}", parser_class=_Parser)
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None, hooks=None) -> int:
     except KeyboardInterrupt:
         print("smm-jax: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:
         if isinstance(e, errors if "errors" in locals() else (UsageError, OSError)):
             print(f"smm-jax: error: {_one_line(e)}", file=sys.stderr)
             return EXIT_USAGE

@@ -10,10 +10,10 @@ from pathlib import Path
 from smm_jax.cli import UsageError, _heavy
 
 def _open_run(path):
-    from smm_jax.configure import from_dict  # noqa: PLC0415
-    from smm_jax.runs import RunDir  # noqa: PLC0415
-    from smm_jax.env_spec import spec_of  # noqa: PLC0415
-    from smm_jax.train import make_env  # noqa: PLC0415
+    from smm_jax.configure import from_dict
+    from smm_jax.runs import RunDir
+    from smm_jax.env_spec import spec_of
+    from smm_jax.train import make_env
 
     run = RunDir.open(path, flag="run directory")
     info = run.run_info()
@@ -25,7 +25,7 @@ def _open_run(path):
 
 def _restore_raw(run, say):
     """The newest readable checkpoint as saved (nested dicts of numpy arrays), and its path."""
-    from smm_jax import checkpoint  # noqa: PLC0415
+    from smm_jax import checkpoint
 
     found = checkpoint.list_checkpoints(run.checkpoints)
     if not found:
@@ -34,7 +34,7 @@ def _restore_raw(run, say):
     for _, path in reversed(found):
         try:
             return path, checkpoint.restore(path, None)
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             why = checkpoint._one_line(e)
             tried.append(f"{path.name}: {why}")
             say(f"checkpoint {path} cannot be read ({why}); trying the previous one")
@@ -43,8 +43,8 @@ def _restore_raw(run, say):
 
 def cmd_eval(args) -> int:
     _heavy()
-    from smm_jax.evaluate import eval_table, evaluate_seeds  # noqa: PLC0415
-    from smm_jax.runs import atomic_write_json, plots  # noqa: PLC0415
+    from smm_jax.evaluate import eval_table, evaluate_seeds
+    from smm_jax.runs import atomic_write_json, plots
 
     if args.episodes < 1:
         raise UsageError(f"--episodes must be >= 1 (got {args.episodes})")
@@ -67,9 +67,9 @@ def cmd_eval(args) -> int:
 
 def cmd_plot(args) -> int:
     _heavy()
-    import numpy as np  # noqa: PLC0415
+    import numpy as np
 
-    from smm_jax.runs import plots, read_metrics  # noqa: PLC0415
+    from smm_jax.runs import plots, read_metrics
 
     say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
     fmt = args.format
@@ -84,7 +84,7 @@ def cmd_plot(args) -> int:
             say(f"{run}: no metrics yet; no curves")
         try:
             path, raw = _restore_raw(run, say)
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             say(f"{run}: no heatmap ({e})")
             continue
         if grid is None:
@@ -110,7 +110,7 @@ def cmd_plot(args) -> int:
 
 def cmd_envs(args) -> int:
     _heavy()
-    import envs  # noqa: PLC0415
+    import envs
 
     if not args.render:
         for name in envs.names() + [None] + envs.brax_names():
@@ -123,13 +123,13 @@ def cmd_envs(args) -> int:
             for k, v in opts.items():
                 print(f"    {k} = {v!r}" + (f"    # {notes[k]}" if k in notes else ""))
         return 0
-    from smm_jax.config_file import parse_sets  # noqa: PLC0415
+    from smm_jax.config_file import parse_sets
 
     sets = parse_sets(args.set)
     kwargs = {}
     if sets:
-        from smm_jax.config import EnvConfig  # noqa: PLC0415
-        from smm_jax.configure import default_config, override  # noqa: PLC0415
+        from smm_jax.config import EnvConfig
+        from smm_jax.configure import default_config, override
 
         cfg = default_config(args.render)
         cfg = override(cfg.replace(env=EnvConfig(name=args.render)),
@@ -142,7 +142,7 @@ def cmd_envs(args) -> int:
         print(f"{args.render} has no maze to draw (nothing rendered)")
         return 0
     out = Path(args.out or f"{args.render}.png")
-    from smm_jax.runs import plots  # noqa: PLC0415
+    from smm_jax.runs import plots
 
     plt = plots.pyplot()
     fig, ax = plt.subplots(figsize=(5, 5))
@@ -161,7 +161,7 @@ def cmd_envs(args) -> int:
 # keys
 
 def cmd_keys(args) -> int:
-    from smm_jax import config  # noqa: PLC0415
+    from smm_jax import config
 
     if args.markdown:
         if args.env or args.method:
@@ -170,9 +170,9 @@ def cmd_keys(args) -> int:
         return 0
     cfg = opts = None
     if args.env or args.method:
-        import envs  # noqa: PLC0415
+        import envs
 
-        from smm_jax.configure import default_config  # noqa: PLC0415
+        from smm_jax.configure import default_config
 
         cfg = default_config(args.env or "point_star", args.method or "smm")
         opts = envs.options(cfg.env.name)

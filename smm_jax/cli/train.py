@@ -15,8 +15,8 @@ from smm_jax.cli import EXIT_INTERRUPTED, EXIT_NONFINITE, QUICK_STEPS, UsageErro
 
 def build_config(args):
     """The resolved config of a new run: env/method defaults, then --config, --set, --steps, --seed."""
-    from smm_jax.configure import default_config, override  # noqa: PLC0415
-    from smm_jax.config_file import load_config_file, parse_sets  # noqa: PLC0415
+    from smm_jax.configure import default_config, override
+    from smm_jax.config_file import load_config_file, parse_sets
 
     file_values = load_config_file(args.config) if args.config else {}
     sets = parse_sets(args.set)
@@ -36,7 +36,7 @@ def build_config(args):
                        validate_now=False)
     if args.seed is not None:
         cfg = override(cfg, {"train.seed": args.seed}, validate_now=False)
-    from smm_jax.config import validate  # noqa: PLC0415
+    from smm_jax.config import validate
 
     return validate(cfg)
 
@@ -52,15 +52,15 @@ def _default_out(cfg) -> Path:
 def cmd_train(args, hooks=None) -> int:
     """``hooks``: a ``runner.Hooks`` for tests (a NaN, a Ctrl-C or a kill at a given epoch)."""
     _heavy()
-    import numpy as np  # noqa: PLC0415
+    import numpy as np
 
-    from smm_jax import checkpoint  # noqa: PLC0415
-    from smm_jax import runner as runner_lib  # noqa: PLC0415
-    from smm_jax.config import to_dict  # noqa: PLC0415
-    from smm_jax.configure import from_dict  # noqa: PLC0415
-    from smm_jax.runs import MetricsLog, RunDir, TensorBoard, jsonable  # noqa: PLC0415
-    from smm_jax.runs import progress as progress_lib  # noqa: PLC0415
-    from smm_jax.train import make_train  # noqa: PLC0415
+    from smm_jax import checkpoint
+    from smm_jax import runner as runner_lib
+    from smm_jax.config import to_dict
+    from smm_jax.configure import from_dict
+    from smm_jax.runs import MetricsLog, RunDir, TensorBoard, jsonable
+    from smm_jax.runs import progress as progress_lib
+    from smm_jax.train import make_train
 
     if args.checkpoint_every < 1:
         raise UsageError(f"--checkpoint-every must be >= 1 (got {args.checkpoint_every})")
@@ -123,7 +123,7 @@ def cmd_train(args, hooks=None) -> int:
         tb.flush()
         try:
             last_ckpt = checkpoint.save(run.checkpoints, epoch, state, keep=args.keep)
-        except Exception as e:  # noqa: BLE001 (disk full, ...: say so and keep training)
+        except Exception as e:  # disk full, ...: say so and keep training
             say(f"smm-jax: warning: checkpoint of epoch {epoch} failed ({checkpoint._one_line(e)}); "
                 f"last good checkpoint: {last_ckpt or 'none'}")
 
@@ -178,13 +178,13 @@ def cmd_train(args, hooks=None) -> int:
             pictures = make_plots(run, cfg, train.env, train.grid, runner.visits(ts), seeds)
             say("pictures: " + ", ".join(str(p) for p in pictures))
             print(pictures[0])
-        except Exception as e:  # noqa: BLE001 (a failed plot must not fail a finished run)
+        except Exception as e:  # a failed plot must not fail a finished run
             say(f"smm-jax: warning: plotting failed ({type(e).__name__}: {e}); metrics are in {run.metrics_file}")
     return code
 
 
 def _progress_values(host: dict, records: list[dict]) -> dict:
-    import numpy as np  # noqa: PLC0415
+    import numpy as np
 
     out = {}
     for k in ("episode_return", "reward", "disc_loss", "alpha"):
@@ -202,7 +202,7 @@ def _now() -> str:
 def make_plots(run, cfg, env, grid, visits, seeds, fmt: str = "png") -> list[Path]:
     """heatmap.<fmt> (per-skill visits, maze drawn when the env has one; none without a density
     grid) and curves.<fmt>."""
-    from smm_jax.runs import plots, read_metrics  # noqa: PLC0415
+    from smm_jax.runs import plots, read_metrics
 
     curves = plots.plot_curves([(run.path.name, read_metrics(run.metrics_file))], run.path / f"curves.{fmt}")
     if grid is None:

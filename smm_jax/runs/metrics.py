@@ -83,7 +83,7 @@ class TensorBoard:
     killed run wrote after its last checkpoint, so a resumed run's curves have no duplicates."""
 
     def __init__(self, directory, seeds: list[int], purge_step: int | None = None):
-        from tensorboardX import SummaryWriter  # noqa: PLC0415
+        from tensorboardX import SummaryWriter
 
         self.writers = {s: SummaryWriter(logdir=str(Path(directory) / f"seed_{s}"), purge_step=purge_step,
                                          flush_secs=30) for s in seeds}

@@ -25,10 +25,10 @@ CURVES = [  # (title, [metric keys], y label)
 
 def pyplot():
     """matplotlib.pyplot on the Agg backend (no display needed); imported on first use."""
-    import matplotlib  # noqa: PLC0415
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     return plt
 
@@ -39,7 +39,7 @@ def save_figure(fig, path) -> str:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     try:
-        from smm_jax.runs.rundir import _umask  # noqa: PLC0415
+        from smm_jax.runs.rundir import _umask
 
         os.chmod(tmp, 0o666 & ~_umask())
         fig.savefig(tmp, dpi=120, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
@@ -107,7 +107,7 @@ def plot_curves(runs: list[tuple[str, list[dict]]], path) -> str:
                 i += 1
                 name = k if len(runs) == 1 else (f"{label}" if len(keys) == 1 else f"{label}: {k}")
                 with np.errstate(all="ignore"):
-                    import warnings  # noqa: PLC0415
+                    import warnings
 
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)

@@ -83,8 +83,8 @@ class RichProgress:
     """A live rich progress bar on stderr."""
 
     def __init__(self, total_epochs: int, start_epoch: int, steps_per_epoch: int, stream=None):
-        from rich.console import Console  # noqa: PLC0415
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn  # noqa: PLC0415
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
         self.clock = _Clock(total_epochs, start_epoch, steps_per_epoch)
         self.console = Console(file=sys.stderr if stream is None else stream)

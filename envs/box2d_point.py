@@ -72,7 +72,7 @@ class Walls:
         d = np.stack([s[1] for s in seg]) - a
         length = np.linalg.norm(d, axis=1)
         corners = np.stack([s[0] for s in seg if s[3] == "side"])
-        f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        f = lambda x: jnp.asarray(x, jnp.float32)
         inward = -np.stack([s[2] for s in seg])      # Star's segments carry the normal into the wall
         return Walls(f(a), f(d / length[:, None]), f(length), f(inward), f(corners))
 

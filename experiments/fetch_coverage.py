@@ -103,7 +103,7 @@ def main(argv=None):
               + ["largest distance (m)", f"table cells entered ({100 * CELL:g} cm)",
                  "goals reached in training [95% CI]", "seeds"])
     results = {}
-    log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    log = lambda s: print(s, file=sys.stderr, flush=True)
 
     def write(partial):
         rows = []

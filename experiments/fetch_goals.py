@@ -82,7 +82,7 @@ def goals_of(goal_env, n: int, seed: int = 0, redraw: bool = True) -> tuple[np.n
 
 def solved_at_start(goal_env, goals: np.ndarray) -> np.ndarray:
     """(goals,) bool: the block's start is already inside the goal."""
-    start = lambda g: goal_env.with_goal(g).reset(jax.random.key(0)).metrics["goal"] >= 0  # noqa: E731
+    start = lambda g: goal_env.with_goal(g).reset(jax.random.key(0)).metrics["goal"] >= 0
     opts = getattr(goal_env, "compiler_options", None)
     return np.asarray(jax.jit(jax.vmap(start), compiler_options=opts)(jnp.asarray(goals)))
 
@@ -250,7 +250,7 @@ def main(argv=None):
         f"{len(goals)} goals (uniform on the table, fixed across methods and seeds; {rejected} draws within "
         f"{radius:g} m of the block's start drawn again, {at_start.mean():.0%} kept there) {test}; 'found at N' = fraction of (seed, goal) pairs whose "
         f"block came within {radius:g} m of the goal within N episodes.")
-    log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
+    log = lambda s: print(s, file=sys.stderr, flush=True)
     results = {}
 
     def write(partial):

@@ -118,8 +118,8 @@ def make_train(cfg: config_lib.Config, env=None):
                                   spec.axes if c.disc_axes is None else c.disc_axes, cfg.sac.net_init)
         fit_d, init_d = disc.fit, disc.init
     else:   # one skill: log d(z|s) = 0
-        init_d = lambda key: None  # noqa: E731
-        fit_d = lambda st, s, z: (st, jnp.zeros(z.shape), {"disc_loss": jnp.zeros(()),  # noqa: E731
+        init_d = lambda key: None
+        fit_d = lambda st, s, z: (st, jnp.zeros(z.shape), {"disc_loss": jnp.zeros(()),
                                                             "disc_accuracy": jnp.ones(())})
 
     # ---- acting: pi(a|s,z) in N envs, auto-reset, a new z and acting policy per episode --------

@@ -99,5 +99,5 @@ def test_sample_action_log_prob_is_the_gaussians_with_the_tanh_jacobian():
 
 
 def test_the_scheme_reaches_the_layers():
-    init = lambda s: MLP(HIDDEN, 1, s).init(jax.random.key(0), jnp.zeros((1, IN)))["params"]  # noqa: E731
+    init = lambda s: MLP(HIDDEN, 1, s).init(jax.random.key(0), jnp.zeros((1, IN)))["params"]
     assert not np.allclose(init("rlkit")["Dense_0"]["bias"], init("flax")["Dense_0"]["bias"])

@@ -88,7 +88,7 @@ def test_epoch_metrics_are_totals_of_their_steps(tiny, tiny_runs):
     m500 = tiny_runs[0][0]
     m100 = jax.jit(make_train(override(cfg, {"train.steps_per_epoch": 100}), envs.make("two_state")))(
         jax.random.split(jax.random.key(0), 2)[0])[1]
-    split = lambda k: np.asarray(m100[k], float).reshape(6, 5, *np.shape(m100[k])[1:])  # noqa: E731
+    split = lambda k: np.asarray(m100[k], float).reshape(6, 5, *np.shape(m100[k])[1:])
     for k in ("updates", "episodes"):
         np.testing.assert_array_equal(split(k).sum(1), np.asarray(m500[k]), err_msg=k)
     for k in ("obs_mean", "r_env"):

@@ -48,7 +48,7 @@ def cmd_eval(args) -> int:
 
     if args.episodes < 1:
         raise UsageError(f"--episodes must be >= 1 (got {args.episodes})")
-    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    say = lambda text: print(text, file=sys.stderr, flush=True)
     run, info, cfg, env, grid = _open_run(args.run)
     seeds = info.get("seeds") or [cfg.train.seed]
     path, raw = _restore_raw(run, say)
@@ -71,7 +71,7 @@ def cmd_plot(args) -> int:
 
     from smm_jax.runs import plots, read_metrics
 
-    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    say = lambda text: print(text, file=sys.stderr, flush=True)
     fmt = args.format
     opened = [_open_run(p) for p in args.runs]      # all checked before anything is drawn
     written = []

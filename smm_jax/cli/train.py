@@ -90,7 +90,7 @@ def cmd_train(args, hooks=None) -> int:
         train = make_train(cfg)           # validates and builds the env: errors before any write
     runner = runner_lib.Runner(train, seeds, args.devices)
     num_epochs = train.num_epochs
-    say = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    say = lambda text: print(text, file=sys.stderr, flush=True)
 
     log = MetricsLog(run.metrics_file)
     start_epoch, ts, purge = 0, None, None

@@ -84,7 +84,8 @@ def _commit(tree: Path) -> str:
     f = tree / "COMMIT"
     if f.exists():
         return f.read_text().strip()
-    r = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    r = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True,
+                       text=True)
     if r.returncode != 0:      # not a git checkout (a device's copy of the tree): its folder's name
         return tree.name
     dirty = subprocess.run(["git", "-C", str(tree), "status", "--porcelain", "--", "smm_jax", "envs"],
@@ -104,7 +105,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--trees", nargs="+", required=True, metavar="DIR",
                    help="folders holding smm_jax/ and envs/; the first is the base of the ratios")
     p.add_argument("--preset", default="smm", choices=list(PRESETS))
-    p.add_argument("--seeds", type=int, default=0, help="vmap this many seeds (vmap_epoch); 0: one unbatched seed")
+    p.add_argument("--seeds", type=int, default=0, help="vmap this many seeds (vmap_epoch); 0: one unbatched "
+                                                        "seed")
     p.add_argument("--rounds", type=int, default=6, help="timed epochs of each tree")
     p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="config overrides on top of the preset, as smm-jax train --set")
@@ -118,7 +120,8 @@ def main(argv=None):
     trees = [Path(t).resolve() for t in a.trees]
     for t in trees:
         if not (t / "smm_jax" / "train.py").exists() or not (t / "envs").is_dir():
-            p.error(f"--trees: {t} holds no smm_jax/train.py and envs/ (export a commit with git archive, see --help)")
+            p.error(f"--trees: {t} holds no smm_jax/train.py and envs/ (export a commit with git archive, "
+                    "see --help)")
     method, sets = PRESETS[a.preset]
     sets = {**sets, **parse_sets(a.set)}
     spe = int(sets["train.steps_per_epoch"])
@@ -144,21 +147,28 @@ def main(argv=None):
     for w in workers:
         w.stdin.close()
         w.wait()
-    res = {"preset": a.preset, "method": method, "set": sets, "seeds": a.seeds, "rounds": a.rounds, "trees": []}
+    res = {"preset": a.preset, "method": method, "set": sets, "seeds": a.seeds, "rounds": a.rounds,
+           "trees": []}
     parts = []
     for t, r, ts in zip(trees, ready, times):
         run = {"tree": str(t), "commit": _commit(t), **r, "epoch_s": ts,
-               "best_env_steps_per_s_per_seed": spe / min(ts), "median_env_steps_per_s_per_seed": spe / statistics.median(ts),
-               "best_vs_base": min(times[0]) / min(ts), "median_vs_base": statistics.median(times[0]) / statistics.median(ts)}
+               "best_env_steps_per_s_per_seed": spe / min(ts),
+               "median_env_steps_per_s_per_seed": spe / statistics.median(ts),
+               "best_vs_base": min(times[0]) / min(ts),
+               "median_vs_base": statistics.median(times[0]) / statistics.median(ts)}
         res["trees"].append(run)
         print(f"{run['commit']:>16s} best {run['best_env_steps_per_s_per_seed']:8.0f} median "
-              f"{run['median_env_steps_per_s_per_seed']:8.0f} env steps/s per seed = {run['best_vs_base']:.3f}x / "
-              f"{run['median_vs_base']:.3f}x base, compile {r['compile_s']:.1f} s, init {r['init_s']:.1f} s", flush=True)
-        parts.append(f"{run['commit']} {run['best_env_steps_per_s_per_seed']:.0f}/{run['median_env_steps_per_s_per_seed']:.0f}"
+              f"{run['median_env_steps_per_s_per_seed']:8.0f} env steps/s per seed = "
+              f"{run['best_vs_base']:.3f}x / "
+              f"{run['median_vs_base']:.3f}x base, compile {r['compile_s']:.1f} s, init {r['init_s']:.1f} s",
+              flush=True)
+        parts.append(f"{run['commit']} "
+                     f"{run['best_env_steps_per_s_per_seed']:.0f}/{run['median_env_steps_per_s_per_seed']:.0f}"
                      + (f" ({run['best_vs_base']:.3f}x/{run['median_vs_base']:.3f}x)" if run is not res["trees"][0] else "")
                      + f" compile {r['compile_s']:.1f} s")
     overrides = ", --set " + " ".join(a.set) if a.set else ""
-    summary = (f"preset {a.preset} ({method}{overrides}), {a.seeds or 1} seed(s), {a.rounds} interleaved rounds, "
+    summary = (f"preset {a.preset} ({method}{overrides}), {a.seeds or 1} seed(s), {a.rounds} interleaved "
+               "rounds, "
                f"best/median env steps/s per seed (x the first tree): " + ", ".join(parts))
     print(summary)
     if not a.no_record:

@@ -74,7 +74,8 @@ def one_step_error(env, ref_step, before, acts, every):
     return {"states": int(q.shape[0]), "rel_dqd_median": float(np.median(rel)),
             "rel_dqd_p90": float(np.percentile(rel, 90)), "rel_dqd_p99": float(np.percentile(rel, 99)),
             "rel_dqd_max": float(rel.max()), "torso_vel_err_median": float(np.median(lin)),
-            "torso_vel_err_p90": float(np.percentile(lin, 90)), "torso_vel_err_p99": float(np.percentile(lin, 99)),
+            "torso_vel_err_p90": float(np.percentile(lin, 90)),
+            "torso_vel_err_p99": float(np.percentile(lin, 99)),
             "torso_vel_err_max": float(lin.max())}
 
 
@@ -179,8 +180,10 @@ def line(name, r):
     tp = "".join(f", N={t['n']} {t['steps_per_s']:.0f}/s" for t in r.get("throughput", []))
     return (f"{name}: off: max z {off['max_z']:.2f}, z>1 {100 * off['share_z_above_1']:.1f}% of steps, "
             f"dist max {off['max_dist']:.2f} mean {off['mean_ep_max_dist']:.2f}, "
-            f"eps z>1 {off['episodes_z_above_1']}, goal eps {off['episodes_reaching_a_goal']}/{off['episodes']}; "
-            f"on: {on['episodes_terminated']} terminated ({on['terminated_high']} high, {on['terminated_low']} low; "
+            f"eps z>1 {off['episodes_z_above_1']}, goal eps "
+            f"{off['episodes_reaching_a_goal']}/{off['episodes']}; "
+            f"on: {on['episodes_terminated']} terminated ({on['terminated_high']} high, "
+            f"{on['terminated_low']} low; "
             f"mean len {on['mean_episode_length']:.0f}), "
             f"dist max {on['max_dist']:.2f} mean {on['mean_ep_max_dist']:.2f}, "
             f"goal eps {on['episodes_reaching_a_goal']}; "
@@ -203,7 +206,8 @@ def main(argv=None):
     p.add_argument("--reference", metavar="SOLVER:IT:LS", default="newton:100:50",
                    help="compare one env step from rollout states with this setting's ('' for none)")
     p.add_argument("--reference-every", type=int, default=10, help="every n-th step of each episode")
-    p.add_argument("--throughput-n", type=int, nargs="*", default=[], help="also time scan(vmap(step)) at these N")
+    p.add_argument("--throughput-n", type=int, nargs="*", default=[],
+                   help="also time scan(vmap(step)) at these N")
     p.add_argument("--throughput-steps", type=int, default=100)
     p.add_argument("--no-record", action="store_true", help="write no JSON")
     p.add_argument("--md", action="store_true", help="also append a line to benchmarks/RESULTS.md")

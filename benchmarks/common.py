@@ -41,7 +41,8 @@ def timed(fn, *args, repeats: int = 3):
 def add_record_option(p) -> None:
     """``--no-record``: print the numbers, write no JSON and no RESULTS.md line (a quick try)."""
     p.add_argument("--no-record", action="store_true",
-                   help="print the results only: no benchmarks/results/*.json, no line in benchmarks/RESULTS.md")
+                   help="print the results only: no benchmarks/results/*.json, no line in "
+                        "benchmarks/RESULTS.md")
 
 
 def script_path(argv0: str) -> str:
@@ -74,7 +75,8 @@ def record(name: str, results: dict, summary: str, line: bool = True) -> Path:
         return out
     md = HERE / "RESULTS.md"
     if not md.exists():
-        md.write_text("# Benchmark results\n\nOne line per run: date | benchmark | machine | command | numbers.\n"
+        md.write_text("# Benchmark results\n\nOne line per run: date | benchmark | machine | command | "
+                      "numbers.\n"
                       "Ratios are measured side by side in the same process.\n\n")
     with md.open("a") as f:
         f.write(f"- {today} | {name} | {payload['machine']} | `{payload['command']}` | {summary}\n")

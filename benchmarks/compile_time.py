@@ -44,7 +44,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--envs", nargs="+", default=["point_star", "ant_star"])
     p.add_argument("--epochs", type=int, default=3, help="epochs run to check for retraces")
     p.add_argument("--steps-per-epoch", type=int, default=1000,
-                   help="env steps per epoch (scan length: does not change compile time, keeps the check short)")
+                   help="env steps per epoch (scan length: does not change compile time, keeps the check "
+                        "short)")
     p.add_argument("--whole", action="store_true", help="also compile the whole train(key)")
     p.add_argument("--vmap-seeds", type=int, default=0, metavar="S",
                    help="with --whole: also compile jax.vmap(train) over S keys")
@@ -87,12 +88,14 @@ def main(argv=None):
         for _ in range(a.epochs):
             ts, m = epoch(ts)
         jax.block_until_ready(m)
-        r["retrace_check"] = {"epochs": a.epochs, "traces": traces["n"], "jit_cache_size": epoch._cache_size(),
+        r["retrace_check"] = {"epochs": a.epochs, "traces": traces["n"],
+                              "jit_cache_size": epoch._cache_size(),
                               "seconds": time.perf_counter() - t0, "env_steps_after": int(m["env_steps"])}
         assert traces["n"] == 1 and epoch._cache_size() == 1, r["retrace_check"]
         res[name] = r
         line = (f"{name}: init {r['init']['total_s']:.1f} s (lower {r['init']['lower_s']:.1f} + compile "
-                f"{r['init']['compile_s']:.1f}), epoch {r['epoch']['total_s']:.1f} s (lower {r['epoch']['lower_s']:.1f}"
+                f"{r['init']['compile_s']:.1f}), epoch {r['epoch']['total_s']:.1f} s (lower "
+                f"{r['epoch']['lower_s']:.1f}"
                 f" + compile {r['epoch']['compile_s']:.1f})")
         if a.whole:
             line += f", whole train {r['train']['total_s']:.1f} s (lower {r['train']['lower_s']:.1f})"

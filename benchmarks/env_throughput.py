@@ -64,7 +64,8 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, nargs="+", default=[1, 64, 1024], help="numbers of parallel envs")
     p.add_argument("--envs", nargs="+", default=["point_star", "ant_star", "brax_ant"],
-                   help="env names, each optionally with options: point_star:dynamics=mjx, ant_star:jacobian=sparse")
+                   help="env names, each optionally with options: point_star:dynamics=mjx, "
+                        "ant_star:jacobian=sparse")
     p.add_argument("--steps", type=int, default=100, help="env steps per timed scan")
     p.add_argument("--repeats", type=int, default=2)
     add_record_option(p)
@@ -80,7 +81,8 @@ def main(argv=None):
         for n in a.n:
             r = measure(env, n, a.steps, a.repeats)
             results[name].append(r)
-            print(f"{name:10s} N={n:6d}  {r['steps_per_s']:12.0f} steps/s  compile {r['compile_s']:.1f}s", flush=True)
+            print(f"{name:10s} N={n:6d}  {r['steps_per_s']:12.0f} steps/s  compile {r['compile_s']:.1f}s",
+                  flush=True)
     if a.no_record:
         return results
     nums = "; ".join(f"{name}: " + ", ".join(f"N={r['n']} {r['steps_per_s']:.0f} ({r['compile_s']:.0f}s)" for r in rs)

@@ -77,10 +77,12 @@ def measure_here(train, seeds: int, epochs: int, donate: bool) -> dict:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 64])
-    p.add_argument("--run", action="store_true", help="also run each config and read its peaks (GPU memory_stats, resident memory)")
+    p.add_argument("--run", action="store_true", help="also run each config and read its peaks (GPU "
+                                                      "memory_stats, resident memory)")
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--no-donate", action="store_true",
-                   help="with --run: also run each config without donating the epoch's input (child: only that)")
+                   help="with --run: also run each config without donating the epoch's input (child: only "
+                        "that)")
     p.add_argument("--measure", nargs=2, metavar=("CONFIG", "SEEDS"), help=argparse.SUPPRESS)
     add_record_option(p)
     return p
@@ -116,7 +118,8 @@ def main(argv=None):
                             peak += f" ({r['not_donated'][key] / 2**20:.0f} not donated)"
             res[label]["runs"].append(r)
             line = (f"{label} S={s}: TrainState {r['train_state_bytes'] / 2**20:.1f} MiB "
-                    f"(buffer {100 * r['buffer_share']:.0f}%, {r['buffer_bytes_per_transition']} B/transition x "
+                    f"(buffer {100 * r['buffer_share']:.0f}%, {r['buffer_bytes_per_transition']} "
+                    "B/transition x "
                     f"{r['buffer_capacity']}){peak}")
             print(line, flush=True)
             parts.append(line)

@@ -32,7 +32,8 @@ def trainer_rate(env_name, env, n, steps, repeats, method, updates_per_step=0):
     """The trainer's env steps/s on ``env`` at ``n`` envs, ``steps`` vector steps per epoch and
     ``updates_per_step`` updates per vector step (0: acting only), best of ``repeats`` epochs."""
     cfg = override(default_config(env_name.partition(":")[0], method), {
-        "train.num_envs": n, "train.updates_per_env_step": updates_per_step / n, "train.steps_per_epoch": n * steps,
+        "train.num_envs": n, "train.updates_per_env_step": updates_per_step / n,
+        "train.steps_per_epoch": n * steps,
         "train.learning_starts": 0, "train.total_env_steps": (repeats + 2) * n * steps})
     train = make_train(cfg, env)
     ts = jax.jit(train.init)(jax.random.key(0))
@@ -77,10 +78,12 @@ def main(argv=None):
             steps = max(a.steps, -(-a.min_env_steps // n))
             raw = measure(env, n, steps, a.repeats)
             tr = trainer_rate(name, env, n, steps, a.repeats, a.method, a.updates_per_step)
-            r = {"n": n, "vector_steps": steps, "updates_per_step": a.updates_per_step, "raw_env": raw, "trainer": tr,
+            r = {"n": n, "vector_steps": steps, "updates_per_step": a.updates_per_step, "raw_env": raw,
+                 "trainer": tr,
                  "trainer_vs_raw": tr["steps_per_s"] / raw["steps_per_s"]}
             results[name].append(r)
-            print(f"{name} N={n:6d} raw {raw['steps_per_s']:10.0f}  trainer {tr['steps_per_s']:10.0f} steps/s "
+            print(f"{name} N={n:6d} raw {raw['steps_per_s']:10.0f}  trainer {tr['steps_per_s']:10.0f} "
+                  "steps/s "
                   f"= {r['trainer_vs_raw']:.2f}x raw (compile {tr['compile_s']:.1f} s)", flush=True)
         parts.append(f"{name} ({a.method}): " + ", ".join(
             f"N={r['n']} raw {r['raw_env']['steps_per_s']:.0f} / trainer {r['trainer']['steps_per_s']:.0f}"

@@ -31,7 +31,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 4, 8])
     p.add_argument("--env", default="point_star")
     p.add_argument("--repeats", type=int, default=2, help="timed epochs after the compiling one")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, as smm-jax train --set")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="config overrides, as smm-jax train --set")
     add_record_option(p)
     return p
 
@@ -45,8 +46,10 @@ def main(argv=None):
     train = make_train(cfg)
     spe = cfg.train.steps_per_epoch
     ups = spe // cfg.train.num_envs * cfg.train.updates_per_vector_step
-    res = {"env": a.env, "num_envs": cfg.train.num_envs, "updates_per_step": cfg.train.updates_per_vector_step,
-           "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe, "runs": []}
+    res = {"env": a.env, "num_envs": cfg.train.num_envs,
+           "updates_per_step": cfg.train.updates_per_vector_step,
+           "batch_size": cfg.train.batch_size, "hidden": list(cfg.sac.hidden), "steps_per_epoch": spe,
+           "runs": []}
     for s in a.seeds:
         keys = jax.random.split(jax.random.key(0), s)
         ts = jax.jit(jax.vmap(train.init))(keys)
@@ -72,8 +75,10 @@ def main(argv=None):
     base = res["runs"][0]
     summary = (f"{a.env} SMM K=4 N={cfg.train.num_envs} utd {cfg.train.updates_per_vector_step}/step "
                f"{cfg.sac.hidden[0]}x{cfg.sac.hidden[1]}: " + ", ".join(
-                   f"S={r['seeds']} {r['env_steps_per_s']:.0f} steps/s ({r['env_steps_per_s'] / base['env_steps_per_s']:.1f}x"
-                   f" S={base['seeds']}, {r['seconds_per_seed_epoch'] * 1000:.0f} ms/seed-epoch, 1M steps each in "
+                   f"S={r['seeds']} {r['env_steps_per_s']:.0f} steps/s "
+                   f"({r['env_steps_per_s'] / base['env_steps_per_s']:.1f}x"
+                   f" S={base['seeds']}, {r['seconds_per_seed_epoch'] * 1000:.0f} ms/seed-epoch, 1M steps "
+                   "each in "
                    f"{r['projected_s_for_1M_env_steps_per_seed']:.0f} s)" for r in res["runs"]))
     print(summary)
     if not a.no_record:

@@ -13,7 +13,8 @@ def test_record_never_overwrites_and_appends_one_line(tmp_path, monkeypatch):
     first = common.record("bench", {"x": 1}, "x 1")
     second = common.record("bench", {"x": 2}, "x 2")
     quiet = common.record("bench", {"x": 3}, "x 3", line=False)
-    assert len({first, second, quiet}) == 3 and second.name.endswith("-2.json") and quiet.name.endswith("-3.json")
+    assert len({first, second,
+                quiet}) == 3 and second.name.endswith("-2.json") and quiet.name.endswith("-3.json")
     assert [json.loads(p.read_text())["results"]["x"] for p in (first, second, quiet)] == [1, 2, 3]
     lines = [x for x in (tmp_path / "RESULTS.md").read_text().splitlines() if x.startswith("- ")]
     assert len(lines) == 2 and lines[0].endswith("| x 1") and "| bench | test machine |" in lines[1]

@@ -50,13 +50,15 @@ def _device_put_replicated(tree, devices):
 
 # brax's ant declares none of what smm-jax's trainer reads beyond brax's Env, so the config gives
 # it (smm_jax/env_spec.py): the episode length, and q / d on the torso xy within +-50 m.
-BRAX_ANT = {"env.episode_length": 1000, "density.axes": (0, 1), "density.bounds": ((-50.0, 50.0), (-50.0, 50.0))}
+BRAX_ANT = {"env.episode_length": 1000, "density.axes": (0, 1),
+            "density.bounds": ((-50.0, 50.0), (-50.0, 50.0))}
 
 
 def build_env(name: str):
     """(env, config overrides smm-jax needs for it, episode length)."""
     if name == "ant":
-        raw = brax_envs.get_environment("ant", backend="mjx", exclude_current_positions_from_observation=False)
+        raw = brax_envs.get_environment("ant", backend="mjx",
+                                        exclude_current_positions_from_observation=False)
         return raw, BRAX_ANT, 1000
     env = envs.make(name)
     return env, {}, env.default_episode_length
@@ -66,7 +68,8 @@ def run_brax(env, episode_length, a):
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as sac
 
-    if not hasattr(jax, "device_put_replicated"):   # set here, not on import, so importing this changes nothing
+    # set here, not on import, so importing this changes nothing
+    if not hasattr(jax, "device_put_replicated"):
         jax.device_put_replicated = _device_put_replicated   # benchmark-only shim, never in the package
     stamps = []
 
@@ -159,7 +162,8 @@ def main(argv=None):
     res = {"env": a.env, "num_envs": a.num_envs, "batch_size": a.batch_size, "hidden": [a.hidden, a.hidden],
            "updates_per_vector_step": a.updates_per_step, "steps_per_epoch": a.steps_per_epoch,
            "timed_epochs": a.epochs, "rounds": a.rounds}
-    runs = {"brax_sac": lambda: run_brax(raw, ep_len, a), "smm_jax_sac": lambda: run_smm(raw, "sac", 1, a, extra),
+    runs = {"brax_sac": lambda: run_brax(raw, ep_len, a),
+            "smm_jax_sac": lambda: run_smm(raw, "sac", 1, a, extra),
             "smm_jax_smm_k4": lambda: run_smm(raw, "smm", 4, a, extra)}
     unknown = [x for x in a.only if x not in runs]
     if unknown:
@@ -169,7 +173,8 @@ def main(argv=None):
         rd = {}
         for label in (a.only if i % 2 == 0 else a.only[::-1]):
             r = rd[label] = runs[label]()
-            print(f"round {i}: {label:16s} {r['env_steps_per_s']:8.0f} env steps/s {r['updates_per_s']:7.0f} upd/s "
+            print(f"round {i}: {label:16s} {r['env_steps_per_s']:8.0f} env steps/s {r['updates_per_s']:7.0f} "
+                  "upd/s "
                   f"setup {r['setup_s']:.1f} s", flush=True)
         for label in ("smm_jax_sac", "smm_jax_smm_k4"):
             if label in rd and "brax_sac" in rd:

@@ -47,7 +47,8 @@ METHODS = {   # name: (method, overrides on point_star's defaults)
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trees", nargs="+", default=["."], metavar="DIR",
-                   help="folders holding smm_jax/ and envs/ (default: this one); the first is the base of the ratios")
+                   help="folders holding smm_jax/ and envs/ (default: this one); the first is the base of "
+                        "the ratios")
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     p.add_argument("--rounds", type=int, default=6, help="timed epochs of each (tree, method)")
     p.add_argument("--steps-per-epoch", type=int, default=400, help="env steps (= updates) per timed epoch")
@@ -93,10 +94,13 @@ def main(argv=None):
                "median_vs_released": median / rel if rel else None}
         res["runs"].append(run)
         vs = f" = {median / rel:.2f}x released {rel:.0f}" if rel else ""
-        print(f"{run['commit']:>16s} {name:14s} best {best:6.1f} median {median:6.1f} updates/s{vs}", flush=True)
+        print(f"{run['commit']:>16s} {name:14s} best {best:6.1f} median {median:6.1f} updates/s{vs}",
+              flush=True)
         parts.append(f"{run['commit']} {name} {best:.0f}/{median:.0f}" + (f" ({median / rel:.2f}x)" if rel else ""))
-    summary = (f"point_star, 1 update/env step (N=8), batch 128, 300x300 SAC v1 and d, K=4, {a.rounds} interleaved "
-               f"rounds of {spe} updates, 1-min load {load[0]:.1f} before / {load[1]:.1f} after the rounds, best/median updates/s (median x the release's recorded "
+    summary = (f"point_star, 1 update/env step (N=8), batch 128, 300x300 SAC v1 and d, K=4, {a.rounds} "
+               "interleaved "
+               f"rounds of {spe} updates, 1-min load {load[0]:.1f} before / {load[1]:.1f} after the rounds, "
+               "best/median updates/s (median x the release's recorded "
                f"SAC {RELEASED['sac']:.0f} / SMM-VAE {RELEASED['smm_vae']:.0f}): " + ", ".join(parts))
     print(summary)
     if not a.no_record:

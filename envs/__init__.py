@@ -70,7 +70,8 @@ def _unknown(name: str) -> EnvError:
             or difflib.get_close_matches(BRAX + name.removeprefix(BRAX), brax_names(), n=1))
     hint = f" (did you mean {' or '.join(map(repr, near))}?)" if near else ""
     brax = ", ".join(n.removeprefix(BRAX) for n in brax_names())
-    return EnvError(f"unknown env {name!r}{hint}; known envs: {', '.join(names())}; brax's as brax:NAME: {brax}")
+    return EnvError(f"unknown env {name!r}{hint}; known envs: {', '.join(names())}; brax's as brax:NAME: "
+                    f"{brax}")
 
 
 def env_class(name: str) -> type:

@@ -73,10 +73,12 @@ def ant_star_xml(star: Star, jacobian: str = "dense") -> str:
     xml = xml.replace("<option ", f'<option jacobian="{jacobian}" ', 1)
     walls = "\n".join(
         f'    <geom name="wall{k}" type="box" pos="{c[0]:.6f} {c[1]:.6f} {_WALL_HALF_HEIGHT}" '
-        f'size="{h[0]:.6f} {h[1]:.6f} {_WALL_HALF_HEIGHT}" euler="0 0 {math.degrees(a):.6f}" contype="0" conaffinity="1" '
+        f'size="{h[0]:.6f} {h[1]:.6f} {_WALL_HALF_HEIGHT}" euler="0 0 {math.degrees(a):.6f}" contype="0" '
+        'conaffinity="1" '
         f'condim="1" priority="1" rgba="0.3 0.3 0.3 1"/>'
         for k, (c, h, a) in enumerate(star.walls()))
-    xml = re.sub(r'(<body name="torso" pos="0 0 0.75">)', walls.replace("\\", "\\\\") + r"\n    \1", xml, count=1)
+    xml = re.sub(r'(<body name="torso" pos="0 0 0.75">)', walls.replace("\\", "\\\\") + r"\n    \1", xml,
+                 count=1)
     xml = xml.replace('<geom name="torso_geom" pos="0 0 0" size="0.25" type="sphere"/>',
                       '<geom name="torso_geom" contype="1" pos="0 0 0" size="0.25" type="sphere"/>')
     xml = xml.replace('size="40 40 40" type="plane"', 'size="60 60 40" type="plane"')
@@ -102,7 +104,8 @@ class AntStar(StarPipelineEnv):
         c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
         c(NAME, "reset_noise", _is_num(reset_noise) and 0 <= reset_noise <= 0.5, "a number in [0, 0.5]")
         check_jacobian(NAME, jacobian)
-        for f, v in (("hall_width", hall_width), ("centre_radius", centre_radius), ("goal_radius", goal_radius)):
+        for f, v in (("hall_width", hall_width), ("centre_radius", centre_radius),
+                     ("goal_radius", goal_radius)):
             c(NAME, f, _is_num(v) and v > 0, "a positive number")
         c(NAME, "terminate", isinstance(terminate, bool), "true or false")
         hz = healthy_z_range

@@ -37,7 +37,8 @@ class Bandit(Env):
     def reset(self, rng: jax.Array) -> State:
         zero = jnp.zeros((), jnp.float32)
         return State(pipeline_state=-jnp.ones((), jnp.int32), obs=jnp.zeros(2, jnp.float32), reward=zero,
-                     done=zero, metrics={"goal": -jnp.ones((), jnp.float32), "arm": -jnp.ones((), jnp.float32)},
+                     done=zero, metrics={"goal": -jnp.ones((), jnp.float32),
+                                         "arm": -jnp.ones((), jnp.float32)},
                      info={})
 
     def step(self, state: State, action: jax.Array) -> State:

@@ -18,12 +18,12 @@ only and lets it tunnel through, hence this step. It reproduces, for this one bo
    (mixed coefficient sqrt(1 * 0.2)) takes at most ``friction * normal impulse`` off the
    tangential velocity;
 3. the translation cap: ``|v| * dt <= 2`` m (Box2D scales the velocity itself);
-4. the move, swept: the circle's centre travels ``v * dt`` until it comes within Box2D's
-   time-of-impact target separation of a wall face or corner (swept against every face and every
-   convex corner, so no speed tunnels); there Box2D's time-of-impact position correction moves it
-   out to ``TOI_REST`` from the wall (Box2D iterates that correction towards its resting separation), the same contact impulse is applied, and the rest of the step
-   continues with the new velocity, up to ``max_impacts`` impacts per step. A point pushed into a
-   wall therefore bounces every step and hovers a little off it, as in Box2D.
+4. the move, swept: the circle's centre travels ``v * dt`` until it comes within Box2D's time-of-impact target
+   separation of a wall face or corner (swept against every face and every convex corner, so no speed
+   tunnels); there Box2D's time-of-impact position correction moves it out to ``TOI_REST`` from the wall
+   (Box2D iterates that correction towards its resting separation), the same contact impulse is applied, and
+   the rest of the step continues with the new velocity, up to ``max_impacts`` impacts per step. A point
+   pushed into a wall therefore bounces every step and hovers a little off it, as in Box2D.
 
 Box2D's position correction and warm starting have no counterpart here: with one body and static
 walls, they change where a resting contact settles by millimetres. ``benchmarks/box2d_reference``
@@ -97,7 +97,8 @@ def impulse(v, n, p: Params):
     lam = jnp.where(vn < 0, target - vn, 0.0)
     vt = v - vn * n
     speed_t = jnp.linalg.norm(vt)
-    keep = jnp.where(speed_t > 0, jnp.maximum(speed_t - p.friction * lam, 0.0) / jnp.maximum(speed_t, 1e-12), 1.0)
+    keep = jnp.where(speed_t > 0, jnp.maximum(speed_t - p.friction * lam, 0.0) / jnp.maximum(speed_t, 1e-12),
+                     1.0)
     return jnp.where(vn < 0, vt * keep + target * n, v)
 
 

@@ -64,7 +64,8 @@ INIT_OBJECT_POS = ("center", "uniform", "off_table")
 TABLE_HEIGHT = 0.42
 TABLE_XY_RANGE = ((1.0, 1.6), (0.34, 1.12))
 TABLE_XY_MARGIN = 0.1
-TABLE_CENTER = (0.5 * (TABLE_XY_RANGE[0][0] + TABLE_XY_RANGE[0][1]), 0.5 * (TABLE_XY_RANGE[1][0] + TABLE_XY_RANGE[1][1]))
+TABLE_CENTER = (0.5 * (TABLE_XY_RANGE[0][0] + TABLE_XY_RANGE[0][1]),
+                0.5 * (TABLE_XY_RANGE[1][0] + TABLE_XY_RANGE[1][1]))
 TEST_GOAL = (1.12871704, 0.46767739, 0.42)
 # the release's SHAPED_REWARDS weights and gripper-object threshold
 W_OFF_TABLE, W_GOAL, W_GRIPPER, W_ACTION = 20.0, 1.0, 0.1, 0.1
@@ -110,8 +111,10 @@ class Fetch(PipelineEnv):
         c(NAME, "reward", reward in REWARDS, "one of " + ", ".join(REWARDS))
         c(NAME, "goal", isinstance(goal, (list, tuple)) and len(goal) in (2, 3) and all(map(_is_num, goal)),
           f"a list of 2 numbers (x, y; z is the table height {TABLE_HEIGHT}) or 3 (x, y, z)")
-        c(NAME, "distance_threshold", _is_num(distance_threshold) and distance_threshold > 0, "a positive number")
-        c(NAME, "terminate_upon_failure", terminate_upon_failure is None or isinstance(terminate_upon_failure, bool),
+        c(NAME, "distance_threshold", _is_num(distance_threshold) and distance_threshold > 0,
+          "a positive number")
+        c(NAME, "terminate_upon_failure",
+          terminate_upon_failure is None or isinstance(terminate_upon_failure, bool),
           "true, false or null (null: true when task is explore, false when goal, as the release)")
         c(NAME, "init_object_pos", init_object_pos in INIT_OBJECT_POS, "one of " + ", ".join(INIT_OBJECT_POS))
         c(NAME, "episode_length", _is_int(episode_length, 1), "an integer >= 1")
@@ -132,7 +135,8 @@ class Fetch(PipelineEnv):
         self.init_object_pos = init_object_pos
         self.default_episode_length = episode_length
         self.density_axes = (3, 4, 5)
-        self.density_bounds = (TABLE_XY_RANGE[0], TABLE_XY_RANGE[1], (TABLE_HEIGHT - 0.05, TABLE_HEIGHT + 0.25))
+        self.density_bounds = (TABLE_XY_RANGE[0], TABLE_XY_RANGE[1],
+                               (TABLE_HEIGHT - 0.05, TABLE_HEIGHT + 0.25))
         self.compiler_options = dict(COMPILER_OPTIONS)
 
     # ---- model indices and the start state (MuJoCo C, once) ----------------------------------------
@@ -162,7 +166,8 @@ class Fetch(PipelineEnv):
             d.qpos[adr:adr + np.size(value)] = value
         mj.eq_data[0, :7] = [0, 0, 0, 0, 0, 0, 1]     # gym's reset_mocap_welds
         mujoco.mj_forward(mj, d)
-        d.mocap_pos[0] = np.array([-0.498, 0.005, -0.431 + GRIPPER_EXTRA_HEIGHT]) + d.site_xpos[self._grip_site]
+        d.mocap_pos[0] = np.array([-0.498, 0.005,
+                                   -0.431 + GRIPPER_EXTRA_HEIGHT]) + d.site_xpos[self._grip_site]
         d.mocap_quat[0] = GRIPPER_ROT
         for _ in range(10):
             mujoco.mj_step(mj, d, nstep=n_frames)

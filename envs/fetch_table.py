@@ -166,7 +166,8 @@ class FetchTable(KinematicInit, PipelineEnv):
         c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
         c(NAME, "iterations", _is_int(iterations, 1), "an integer >= 1")
         c(NAME, "ls_iterations", _is_int(ls_iterations, 1), "an integer >= 1")
-        self.xml = fetch_xml(dt / n_frames, iterations, ls_iterations, kp, kv, kp_finger, block_mass, friction,
+        self.xml = fetch_xml(dt / n_frames, iterations, ls_iterations, kp, kv, kp_finger, block_mass,
+                             friction,
                              grip_friction)
         sys = mjcf.loads(self.xml)
         sys = sys.tree_replace({"opt.solver": mujoco.mjtSolver.mjSOL_NEWTON})

@@ -9,7 +9,8 @@ joints, joint damping 10 (so dv/dt = -10 v, as the reference's Box2D linearDampi
 gear ``force`` on each axis, actions in [-1, 1]; no gravity, no floor. Env step dt = 0.01 s.
 
 Speed: the reference point (Box2D, mass 3e-4) would reach 286.5 m/s under its damping (Box2D caps
-it at 200 m/s), which MJX cannot hold with walls (no continuous collision detection). We choose a **slower top speed** and also substep: terminal
+it at 200 m/s), which MJX cannot hold with walls (no continuous collision detection). We choose a **slower
+top speed** and also substep: terminal
 speed = force / damping = 20 m/s per axis with the default force 200 (28 m/s diagonally), i.e. at
 most 0.28 m per env step and 0.07 m per physics substep (n_frames=4, timestep 0.0025), far below
 wall thickness (0.5) + radius (0.1); the constructor refuses settings whose per-substep move exceeds
@@ -23,7 +24,8 @@ Contacts: only agent-vs-wall pairs exist (walls are world geoms: contype 0 / con
 contype 1 / conaffinity 0), frictionless (condim 1), solref timeconst = 2 * timestep; Newton solver
 with 1 iteration and 4 line-search iterations (more iterations do not reduce penetration).
 ``jacobian="sparse"`` (MuJoCo's option; our default) factors the 2x2 mass matrix without a dense
-Cholesky, which gives more raw env steps/s on a GPU (benchmarks/RESULTS.md). The same trajectories as "dense" in free space; at walls the contact
+Cholesky, which gives more raw env steps/s on a GPU (benchmarks/RESULTS.md). The same trajectories as "dense"
+in free space; at walls the contact
 solve's float path differs (~1e-3 at impact) and walls hold as well (tests/test_point_star.py). A result
 table names its commit, whose default applies; ``--set env.jacobian=dense`` selects "dense".
 
@@ -58,7 +60,8 @@ def star_xml(star: Star, radius: float, mass: float, damping: float, force: floa
     """MJCF of the point in ``star``'s walls."""
     walls = "\n".join(
         f'    <geom name="wall{k}" type="box" pos="{c[0]:.6f} {c[1]:.6f} 0" size="{h[0]:.6f} {h[1]:.6f} 0.5" '
-        f'euler="0 0 {a:.8f}" contype="0" conaffinity="1" condim="1" solref="{2 * timestep} 1" solimp="0.95 0.99 0.001" rgba="0.3 0.3 0.3 1"/>'
+        f'euler="0 0 {a:.8f}" contype="0" conaffinity="1" condim="1" solref="{2 * timestep} 1" solimp="0.95 '
+        '0.99 0.001" rgba="0.3 0.3 0.3 1"/>'
         for k, (c, h, a) in enumerate(star.walls()))
     return f"""<mujoco model="{NAME}">
   <compiler angle="radian"/>
@@ -100,13 +103,15 @@ class PointStarMJX(StarPipelineEnv):
         c(NAME, "ls_iterations", _is_int(ls_iterations, 1), "an integer >= 1")
         check_jacobian(NAME, jacobian)
         c(NAME, "reset_noise", _is_num(reset_noise) and 0 <= reset_noise <= 0.5, "a number in [0, 0.5]")
-        self.star = Star(num_halls=num_halls, hall_length=float(hall_length), goal_probs=goal_probs, name=NAME)
+        self.star = Star(num_halls=num_halls, hall_length=float(hall_length), goal_probs=goal_probs,
+                         name=NAME)
         # Largest move per physics substep must stay below wall thickness + radius (no CCD in MJX).
         step_max = (force / damping) * (2 ** 0.5) * dt / n_frames
         c(NAME, "force", step_max < self.star.wall_thickness + self.radius,
           f"such that force/damping*sqrt(2)*dt/n_frames < {self.star.wall_thickness + self.radius} "
           f"(wall thickness + radius; got {step_max:.3g}): raise n_frames or lower force")
-        self.xml = star_xml(self.star, self.radius, mass, damping, force, dt / n_frames, iterations, ls_iterations,
+        self.xml = star_xml(self.star, self.radius, mass, damping, force, dt / n_frames, iterations,
+                            ls_iterations,
                             jacobian)
         sys = mjcf.loads(self.xml)
         sys = sys.tree_replace({"opt.solver": mujoco.mjtSolver.mjSOL_NEWTON})

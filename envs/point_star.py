@@ -56,9 +56,11 @@ class PointStar(Env):
     radius = box2d_point.RADIUS
     # What None stands for, per physics (``smm-jax envs`` prints these).
     OPTION_NOTES = {
-        "reset_noise": "box2d 0 (reset at the origin), mjx 0.05", "force": "box2d 1 N per unit action, mjx 200",
+        "reset_noise": "box2d 0 (reset at the origin), mjx 0.05",
+        "force": "box2d 1 N per unit action, mjx 200",
         "damping": "10", "mass": f"box2d {box2d_point.MASS:.3g}, mjx 1", "dt": "0.01",
-        "restitution": f"box2d only: {box2d_point.RESTITUTION}", "friction": f"box2d only: {box2d_point.FRICTION:.3g}",
+        "restitution": f"box2d only: {box2d_point.RESTITUTION}",
+        "friction": f"box2d only: {box2d_point.FRICTION:.3g}",
         "n_frames": "mjx only: 4", "iterations": "mjx only: 1", "ls_iterations": "mjx only: 4",
         "jacobian": "mjx only: 'sparse'"}
 
@@ -70,7 +72,8 @@ class PointStar(Env):
                  ls_iterations: int | None = None, jacobian: str | None = None):
         c = _envs.check
         c(NAME, "dynamics", dynamics in DYNAMICS, " or ".join(map(repr, DYNAMICS)))
-        given = {k: v for k, v in dict(reset_noise=reset_noise, force=force, damping=damping, mass=mass, dt=dt,
+        given = {k: v for k, v in dict(reset_noise=reset_noise, force=force, damping=damping, mass=mass,
+                                       dt=dt,
                                        restitution=restitution, friction=friction, n_frames=n_frames,
                                        iterations=iterations, ls_iterations=ls_iterations,
                                        jacobian=jacobian).items() if v is not None}
@@ -107,7 +110,8 @@ class PointStar(Env):
     @staticmethod
     def _check_box2d(num_halls, hall_length, episode_length, obs_velocity, given):
         c = _envs.check
-        c(NAME, "num_halls", isinstance(num_halls, int) and not isinstance(num_halls, bool) and num_halls >= 3,
+        c(NAME, "num_halls", isinstance(num_halls,
+                                        int) and not isinstance(num_halls, bool) and num_halls >= 3,
           "an integer >= 3")
         c(NAME, "hall_length", _num(hall_length) and hall_length > 0, "a positive number")
         c(NAME, "episode_length", isinstance(episode_length, int) and not isinstance(episode_length, bool)

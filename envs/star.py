@@ -38,9 +38,9 @@ LAYOUTS = ("released", "inscribed")
 class Star:
     """Geometry of a star maze; see the module docstring.
 
-    ``end_cap`` is the thickness of the wall that closes each hall (half of it in the released
-    layout, as there); ``wall_thickness`` that of the side and chord walls (walls lie outside the free space, their inner faces are its boundary).
-    ``name`` only prefixes error messages.
+    ``end_cap`` is the thickness of the wall that closes each hall (half of it in the released layout, as
+    there); ``wall_thickness`` that of the side and chord walls (walls lie outside the free space, their inner
+    faces are its boundary). ``name`` only prefixes error messages.
     """
 
     num_halls: int = 3
@@ -57,14 +57,16 @@ class Star:
     def __post_init__(self):
         n, c = self.name, _envs.check
         c(n, "layout", self.layout in LAYOUTS, " or ".join(map(repr, LAYOUTS)))
-        c(n, "num_halls", isinstance(self.num_halls, (int, np.integer)) and not isinstance(self.num_halls, bool)
+        c(n, "num_halls", isinstance(self.num_halls, (int, np.integer))
+          and not isinstance(self.num_halls, bool)
           and self.num_halls >= 3, "an integer >= 3")
         for f in ("hall_length", "hall_width", "centre_radius", "end_cap", "goal_radius", "wall_thickness"):
             v = getattr(self, f)
             c(n, f, isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
               and math.isfinite(v) and v > 0, "a positive number")
         c(n, "hall_width", self.hall_width / 2 < self.centre_radius * math.sin(math.pi / self.num_halls),
-          f"< 2*centre_radius*sin(pi/num_halls) = {2 * self.centre_radius * math.sin(math.pi / self.num_halls):.3g}"
+          "< 2*centre_radius*sin(pi/num_halls) = "
+          f"{2 * self.centre_radius * math.sin(math.pi / self.num_halls):.3g}"
           " (adjacent halls must not overlap at their mouths)")
         c(n, "goal_radius", 2 * self.goal_radius <= min(self.hall_width, self.hall_length),
           "at most half of min(hall_width, hall_length)")
@@ -162,7 +164,8 @@ class Star:
     def bounds(self) -> tuple[float, float, float, float]:
         """(xmin, xmax, ymin, ymax) of the free space."""
         pts = np.concatenate([np.stack([a, b]) for a, b, *_ in self._seg])
-        return (float(pts[:, 0].min()), float(pts[:, 0].max()), float(pts[:, 1].min()), float(pts[:, 1].max()))
+        return (float(pts[:, 0].min()), float(pts[:, 0].max()), float(pts[:, 1].min()),
+                float(pts[:, 1].max()))
 
     # ---- jnp per-step functions -----------------------------------------------------------------
     def signed_distance(self, xy):

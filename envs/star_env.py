@@ -34,4 +34,5 @@ class StarPipelineEnv(KinematicInit, PipelineEnv):
         ps = self.pipeline_step(state.pipeline_state, jnp.clip(action, -1.0, 1.0))
         xy = ps.q[:2]
         return state.replace(pipeline_state=ps, obs=self._obs(ps), reward=self.star.r_goal(xy),
-                             done=jnp.zeros((), jnp.float32), metrics=dict(state.metrics, **self._metrics(xy)))
+                             done=jnp.zeros((), jnp.float32),
+                             metrics=dict(state.metrics, **self._metrics(xy)))

@@ -11,7 +11,8 @@ from experiments import command_line, report
 from experiments.hall_length import SAC, TARGET_GOAL, base_config, time_to_goal_sweep
 
 SCALES = {
-    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25, "eval_episodes": 4},
+    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25,
+              "eval_episodes": 4},
     # 20 and 40, not 10: under the released dynamics an untrained policy reaches a 10 m hall's goal
     # in most seeds (docs/results.md, "The untrained policy"), so 10 measures chance, not exploration.
     "paper": {"lengths": (20.0, 40.0), "epochs": 100, "hidden": (300, 300), "eval_episodes": 10},
@@ -38,7 +39,8 @@ def main(argv=None):
         "SMM relies on both terms: without conditional state entropy, without action entropy, or "
         "without both (\"i.e. SAC\" in the paper) it is slower, and both together are fastest.",
         f"point_star, 3 halls, goal_probs (1, 0, 0), hall lengths {list(xs)}, {epochs} epochs of 1000 "
-        f"env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} updates per env step, nets "
+        f"env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} updates per env step, "
+        "nets "
         f"{list(base.sac.hidden)}). The four ablation rows use K=4 (latent-conditional coefficient 1), "
         "so 'neither' still has the discriminator term log d(z|s); SAC (K=1, no SMM terms) is the "
         "paper's 'neither' in the strict sense. 'in eval': reached by one of the "

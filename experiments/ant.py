@@ -1,4 +1,4 @@
-"""Fig. 6b (App. C.4): ant_star, epochs (1 epoch = 5k env steps) until any goal is first reached vs hall length.
+"""Fig. 6b (App. C.4): ant_star, epochs (of 5k env steps) until any goal is first reached vs hall length.
 
 SAC vs SMM (K=1, which differs from SAC only in the state-entropy coefficient, so both run as one
 program per setting), 500-step episodes; plus a 750-step horizon at the shortest hall length, where
@@ -11,10 +11,12 @@ from experiments.hall_length import SAC, time_to_goal_sweep
 from smm_jax import default_config, override
 
 SCALES = {
-    "smoke": {"lengths": (3.0,), "epochs": 2, "steps_per_epoch": 1000, "num_envs": 8, "updates_per_env_step": 0.125,
+    "smoke": {"lengths": (3.0,), "epochs": 2, "steps_per_epoch": 1000, "num_envs": 8,
+              "updates_per_env_step": 0.125,
               "hidden": (32, 32), "learning_starts": 500, "long_horizon": False, "eval_episodes": 1},
     "paper": {"lengths": (3.0, 5.0), "epochs": 100, "steps_per_epoch": 5000, "num_envs": 50,
-              "updates_per_env_step": 1.0, "hidden": (300, 300), "learning_starts": 5000, "long_horizon": True,
+              "updates_per_env_step": 1.0, "hidden": (300, 300), "learning_starts": 5000,
+              "long_horizon": True,
               "eval_episodes": 2},   # 2 x 500 steps: the released code's 1000 evaluation steps per epoch
 }
 SEEDS = {"smoke": 2, "paper": 20}
@@ -30,10 +32,12 @@ def main(argv=None):
     base = override(default_config("ant_star", "smm"), {
         "smm.num_skills": 1, "train.steps_per_epoch": scale["steps_per_epoch"],
         "train.total_env_steps": scale["steps_per_epoch"] * epochs, "train.num_envs": scale["num_envs"],
-        "train.updates_per_env_step": scale["updates_per_env_step"], "train.learning_starts": scale["learning_starts"],
+        "train.updates_per_env_step": scale["updates_per_env_step"],
+        "train.learning_starts": scale["learning_starts"],
         "sac.hidden": h, "smm.disc_hidden": h, "train.eval_episodes": scale["eval_episodes"]})
     base = command_line.with_sets(args, base)
-    groups = {"500-step episodes": ({"env.episode_length": 500}, {f"{k}, T=500": v for k, v in METHODS.items()})}
+    groups = {"500-step episodes": ({"env.episode_length": 500},
+                                    {f"{k}, T=500": v for k, v in METHODS.items()})}
     if scale["long_horizon"]:
         # the paper's long-horizon check is at hall length 3 only (skipped when --at leaves 3 out)
         groups["750-step episodes"] = ({"env.episode_length": 750, "only": [3.0]},
@@ -45,7 +49,8 @@ def main(argv=None):
         "either horizon; state entropy matters most for the Ant.",
         f"ant_star (maze scaled for the Ant: hall width 3, centre radius 4, goal radius 1), 3 halls, p* "
         f"uniform on the 3 goals, hall lengths {list(xs)}, {epochs} epochs of {scale['steps_per_epoch']} "
-        f"env steps ({scale['num_envs']} envs, {scale['updates_per_env_step']:g} updates per env step, nets {h}, reward "
+        f"env steps ({scale['num_envs']} envs, {scale['updates_per_env_step']:g} updates per env step, nets "
+        f"{h}, reward "
         f"scale {base.smm.reward_scale:g}, {scale['learning_starts']} warm-up steps); 'reached' = any "
         "goal region entered by the torso during training; 'in eval' = by one of the "
         f"{base.train.eval_episodes} evaluation episodes of the policy (sampled actions) after an epoch.")

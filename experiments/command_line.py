@@ -29,7 +29,8 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
                    help="smoke: tiny, 2 CPU cores in about a minute (what the tests run); "
                         "paper: the paper's budget, for one GPU")
     p.add_argument("--seeds", type=int, default=None,
-                   help=f"seeds per setting (default: {', '.join(f'{k} {v}' for k, v in default_seeds.items())})")
+                   help="seeds per setting (default: "
+                        f"{', '.join(f'{k} {v}' for k, v in default_seeds.items())})")
     p.add_argument("--first-seed", type=int, default=0, metavar="S",
                    help="run seeds S .. S + seeds - 1 (default 0): every experiment gives seed i the same "
                         "key, so a figure's seeds can run in parts and `experiments.merge` joins them")
@@ -46,7 +47,8 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
     p.add_argument("--compile-workers", type=int, default=1,
                    help="groups compiled at once in threads (default 1; a GPU host with many cores: 3-4)")
     p.add_argument("--out", type=Path, default=None,
-                   help=f"output folder (default: {RESULTS} at paper scale, {RESULTS / 'smoke'} at smoke scale)")
+                   help=f"output folder (default: {RESULTS} at paper scale, {RESULTS / 'smoke'} at smoke "
+                        "scale)")
     if extra is not None:
         extra(p)
     args = p.parse_args(argv)
@@ -78,7 +80,8 @@ def settings(args, default: Sequence) -> tuple:
         return tuple(default)
     kind = type(default[0])
     if any(kind(x) != x for x in args.at):
-        args.parser.error(f"--at: {args.name}'s settings are {kind.__name__}s like {list(default)} (got {args.at})")
+        args.parser.error(f"--at: {args.name}'s settings are {kind.__name__}s like {list(default)} (got "
+                          f"{args.at})")
     return tuple(kind(x) for x in args.at)
 
 

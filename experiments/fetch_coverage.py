@@ -96,8 +96,10 @@ def main(argv=None):
         "finds most goals, SAC on the same p* fails on over 70%.",
         f"fetch_goals' {args.scale} training ({epochs} epochs of {base.train.steps_per_epoch} env steps, "
         f"{base.train.num_envs} envs, nets {list(base.sac.hidden)}, q(s|z) on "
-        f"{fetch_goals.q_input(base, goal_env)}, same seed keys); every block position in the replay buffer; goals: "
-        f"fetch_goals' paper-scale {len(goals)} goals, 'reached' = block within {table.radius:g} m of the goal at some "
+        f"{fetch_goals.q_input(base, goal_env)}, same seed keys); every block position in the replay buffer; "
+        "goals: "
+        f"fetch_goals' paper-scale {len(goals)} goals, 'reached' = block within {table.radius:g} m of the "
+        "goal at some "
         "training step.")
     header = (["method"] + [f"steps with block > {100 * t:g} cm from start" for t in MOVED]
               + ["largest distance (m)", f"table cells entered ({100 * CELL:g} cm)",

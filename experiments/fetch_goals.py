@@ -44,7 +44,8 @@ SCALES = {
               "skills": (4,), "episode_length": 20},
     # the release's budget: 1000 epochs of 1000 env steps, 1 update per env step, 50-step episodes
     "paper": {"epochs": 1000, "num_envs": 10, "steps_per_epoch": 1000, "learning_starts": 1000, "batch": 128,
-              "hidden": (300, 300), "vae": (150, 128), "updates_per_env_step": 1.0, "goals": 50, "episodes": 100,
+              "hidden": (300, 300), "vae": (150, 128), "updates_per_env_step": 1.0, "goals": 50,
+              "episodes": 100,
               "skills": (4, 8), "episode_length": 50},
 }
 SEEDS = {"smoke": 1, "paper": 20}
@@ -55,7 +56,8 @@ MARKS = (10, 50, 100)          # "goals found within N episodes" columns
 GOAL_EPS = 0.05                # fetch_table's goal radius (fetch: its distance_threshold, 0.1)
 SNAPSHOTS = 20                 # training takes a policy snapshot every epochs / SNAPSHOTS epochs
 ON_POLICY_PROB = 0.1           # the release's test_ha: the trained policy acts in this share of episodes
-TEST_POLICIES = 10             # the release's test_ha: num_historical_policies (9 snapshots + the trained one)
+# the release's test_ha: num_historical_policies (9 snapshots + the trained one)
+TEST_POLICIES = 10
 HA = " + HA"                   # the row suffix of the test with historical averaging
 FINETUNE_REWARD_SCALE = 1.0    # finetune: the sparse goal reward's scale, whatever training used
 FINETUNE_UPDATES = 1           # finetune: gradient updates per env step
@@ -114,8 +116,10 @@ def finetune_config(cfg, episodes: int, num_envs: int = 1, reward_scale: float =
     """cfg for goal fine-tuning: the env's sparse goal reward alone, times ``reward_scale``, with
     ``updates`` gradient updates per env step (smm_jax.adapt's overrides)."""
     over = adapt.finetune_overrides(cfg, episodes, num_envs, make_env(cfg).default_episode_length)
-    return override(goal_config(cfg), {**over, "smm.reward_scale": reward_scale, "train.updates_per_env_step": updates,
-                                       "density.kind": "histogram"})   # q(s|z) is unused at c_state = 0: skip the VAE
+    return override(goal_config(cfg), {**over, "smm.reward_scale": reward_scale,
+                                       "train.updates_per_env_step": updates,
+                                       # q(s|z) is unused at c_state = 0: skip the VAE
+                                       "density.kind": "histogram"})
 
 
 def make_adaptation(cfg, args, goal_env):
@@ -184,10 +188,12 @@ def base_config(sc: dict, epochs: int, env: str = "fetch"):
     return override(default_config(env, "smm"), {
         "env.episode_length": sc["episode_length"],
         "train.num_envs": sc["num_envs"], "train.steps_per_epoch": sc["steps_per_epoch"],
-        "train.total_env_steps": sc["steps_per_epoch"] * epochs, "train.learning_starts": sc["learning_starts"],
+        "train.total_env_steps": sc["steps_per_epoch"] * epochs,
+        "train.learning_starts": sc["learning_starts"],
         "train.batch_size": sc["batch"], "train.updates_per_env_step": sc["updates_per_env_step"],
         "smm.history_every_epochs": max(1, epochs // SNAPSHOTS),
-        "sac.hidden": h, "smm.disc_hidden": h, "density.vae_hidden": sc["vae"][0], "density.vae_code": sc["vae"][1]})
+        "sac.hidden": h, "smm.disc_hidden": h, "density.vae_hidden": sc["vae"][0],
+        "density.vae_code": sc["vae"][1]})
 
 
 def methods_of(sc: dict) -> dict:
@@ -200,10 +206,12 @@ def parse(argv):
         p.add_argument("--env", choices=ENVS, default="fetch", help="fetch: gym's Fetch arm (default); "
                        "fetch_table: the light two-finger gripper")
         p.add_argument("--adaptation", choices=ADAPTATIONS, default="posterior",
-                       help="posterior: the released test protocol, no updates (default); finetune: SAC updates")
+                       help="posterior: the released test protocol, no updates (default); finetune: SAC "
+                            "updates")
         p.add_argument("--on-policy-prob", type=float, default=ON_POLICY_PROB, metavar="P",
                        help="posterior, the '+ HA' rows: share of episodes the trained policy acts in, the "
-                            "rest one of the newest snapshots or it (default %(default)g, the release's test_ha)")
+                            "rest one of the newest snapshots or it (default %(default)g, the release's "
+                            "test_ha)")
         p.add_argument("--keep-solved-goals", action="store_true",
                        help="keep goals the block holds at its start (default: draw them again, as released)")
         p.add_argument("--finetune-reward-scale", type=float, default=FINETUNE_REWARD_SCALE, metavar="S",
@@ -234,21 +242,27 @@ def main(argv=None):
     radius = goal_radius(goal_env)
     marks = [m for m in MARKS if m <= E] or [E]
     test = (f"the released test protocol: {E} episodes, no updates, z from the p(z) posterior (coeff 1), the "
-            f"trained policy alone (rows '{HA.strip()}': in {args.on_policy_prob:g} of the episodes, else one of "
+            f"trained policy alone (rows '{HA.strip()}': in {args.on_policy_prob:g} of the episodes, else "
+            "one of "
             f"{TEST_POLICIES} policies, it and the newest snapshots)"
             if args.adaptation == "posterior" else
-            f"fine-tuning on {args.finetune_reward_scale:g} * 1(||block - g|| < {radius:g}) for {E} episodes, 1 env, "
+            f"fine-tuning on {args.finetune_reward_scale:g} * 1(||block - g|| < {radius:g}) for {E} "
+            "episodes, 1 env, "
             f"{args.finetune_updates} update(s) per step")
     rep = report.Report(
         args, f"Fig. 2c: {args.env}, fraction of goals found vs test episodes",
         "SMM explores the table and finds most goals quickly; SAC, trained on the same p*, fails to find "
         "over 70% of them within 100 episodes.",
-        f"{args.env}, {sc['episode_length']}-step episodes; training: {epochs} epochs of {sc['steps_per_epoch']} "
-        f"env steps ({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets {list(sc['hidden'])}, "
-        f"VAE density {list(sc['vae'])} on {q_input(base, goal_env)}, reward scale {base.smm.reward_scale:g}); "
+        f"{args.env}, {sc['episode_length']}-step episodes; training: {epochs} epochs of "
+        f"{sc['steps_per_epoch']} "
+        f"env steps ({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets "
+        f"{list(sc['hidden'])}, "
+        f"VAE density {list(sc['vae'])} on {q_input(base, goal_env)}, reward scale "
+        f"{base.smm.reward_scale:g}); "
         "then for each of "
         f"{len(goals)} goals (uniform on the table, fixed across methods and seeds; {rejected} draws within "
-        f"{radius:g} m of the block's start drawn again, {at_start.mean():.0%} kept there) {test}; 'found at N' = fraction of (seed, goal) pairs whose "
+        f"{radius:g} m of the block's start drawn again, {at_start.mean():.0%} kept there) {test}; 'found at "
+        "N' = fraction of (seed, goal) pairs whose "
         f"block came within {radius:g} m of the goal within N episodes.")
     log = lambda s: print(s, file=sys.stderr, flush=True)
     results = {}
@@ -259,11 +273,13 @@ def main(argv=None):
         rep.write(header, table_rows(results, marks), partial=partial, notes=[
             f"found = block centre within {radius:g} m of the goal at any step; a goal not found counts as "
             f"> {E} episodes (the budget); {int(at_start.sum())} of {len(goals)} goals hold at the start",
-            "max p(z): the largest skill probability after the last test episode (1/K: unmoved), mean over pairs",
+            "max p(z): the largest skill probability after the last test episode (1/K: unmoved), mean over "
+            "pairs",
             "r_env: the env's p* reward per step in training's last epoch",
             "intervals: bootstrap over seeds of the per-seed fraction of goals found (one seed: no interval)",
             f"env steps count training and the test ({len(goals)} goals x {E} episodes per seed)",
-            f"plots: {rep.png.name} (found vs episodes), fetch_goals_scatter.png (goals coloured by episodes to find)",
+            f"plots: {rep.png.name} (found vs episodes), fetch_goals_scatter.png (goals coloured by episodes "
+            "to find)",
             f"per-seed results: {RAW} (per method: first = episode of first success, (seeds, goals); r_env, "
             "(seeds, epochs)), from which a table of runs made apart can be merged"])
         if results:

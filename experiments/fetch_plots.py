@@ -29,7 +29,8 @@ def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
     ax.set_ylabel("fraction of goals found")
     ax.set_ylim(0, 1)
     ax.legend(fontsize=8)
-    figures.save(fig, args.out / "fetch_goals.png", f"{args.env} goals ({args.scale} scale, {args.seeds} seeds)")
+    figures.save(fig, args.out / "fetch_goals.png", f"{args.env} goals ({args.scale} scale, {args.seeds} "
+                                                    "seeds)")
 
     box, start = table_box(args.env)
     fig, axes = figures.figure(ncols=len(results), width=3.2, height=3.6)

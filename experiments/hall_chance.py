@@ -43,7 +43,8 @@ def rollout(env, actions):
             state = env.step(state, a)
             return state, state.metrics["goal"]
         return jax.lax.scan(step, env.reset(key), acts)[1]
-    keys = jax.random.split(jax.random.PRNGKey(0), actions.shape[0])   # no reset noise: every reset is the origin
+    # no reset noise: every reset is the origin
+    keys = jax.random.split(jax.random.PRNGKey(0), actions.shape[0])
     return jax.jit(jax.vmap(one))(keys, actions)
 
 
@@ -65,7 +66,8 @@ def measure(length: float, random_actions: jax.Array) -> dict:
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m experiments.hall_chance", description=__doc__.splitlines()[0])
     p.add_argument("--at", type=float, nargs="+", default=list(LENGTHS), metavar="L", help="hall lengths")
-    p.add_argument("--episodes", type=int, default=1000, help="random episodes per hall length (default 1000)")
+    p.add_argument("--episodes", type=int, default=1000,
+                   help="random episodes per hall length (default 1000)")
     p.add_argument("--steps", type=int, default=100, help="steps per episode (default 100, the paper's)")
     p.add_argument("--seed", type=int, default=0, help="key of the action draws (default 0)")
     p.add_argument("--out", type=Path, default=command_line.RESULTS, help="output folder")
@@ -82,7 +84,8 @@ def main(argv=None):
         results.append(r)
         lo, hi = wilson(r["k"], r["n"])
         push = r["push_step"] if r["push_step"] is not None else f"not in {args.steps}"
-        rows.append([f"{length:g}", f"{r['k']}/{r['n']}", f"{r['k'] / r['n']:.3f} [{lo:.3f}, {hi:.3f}]", push])
+        rows.append([f"{length:g}", f"{r['k']}/{r['n']}", f"{r['k'] / r['n']:.3f} [{lo:.3f}, {hi:.3f}]",
+                     push])
         print(" | ".join(map(str, rows[-1])), f"({r['seconds']:.1f} s)", flush=True)
 
     args.out.mkdir(parents=True, exist_ok=True)

@@ -13,11 +13,13 @@ from smm_jax.methods import METHOD_DEFAULTS, SAC_REWARD
 
 SCALES = {
     # smoke: 1 length (compiles dominate) and a quarter update per env step, to run in minutes on a CPU
-    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25, "eval_episodes": 4},
+    "smoke": {"lengths": (5.0,), "epochs": 8, "hidden": (64, 64), "updates_per_env_step": 0.25,
+              "eval_episodes": 4},
     # eval: 10 episodes of 100 steps after each epoch, the released code's 1000 evaluation steps.
     # Lengths from where random actions often reach a goal to where they (almost) never do, under the
     # released dynamics (experiments/results/hall_chance.md).
-    "paper": {"lengths": (5.0, 10.0, 20.0, 30.0, 40.0), "epochs": 100, "hidden": (300, 300), "eval_episodes": 10},
+    "paper": {"lengths": (5.0, 10.0, 20.0, 30.0, 40.0), "epochs": 100, "hidden": (300, 300),
+              "eval_episodes": 10},
 }
 SEEDS = {"smoke": 2, "paper": 20}
 SAC = SAC_REWARD   # leaves: SAC runs in the K = 1 program beside SMM K=1
@@ -36,7 +38,8 @@ def base_config(scale: dict, epochs: int, num_halls: int = 3, goal_probs=None):
         "env.num_halls": num_halls,
         "env.goal_probs": list(goal_probs) if goal_probs is not None else [1.0] + [0.0] * (num_halls - 1),
         "train.steps_per_epoch": 1000, "train.total_env_steps": 1000 * epochs, "train.num_envs": 8,
-        "train.updates_per_env_step": scale.get("updates_per_env_step", 1.0), "sac.hidden": h, "smm.disc_hidden": h,
+        "train.updates_per_env_step": scale.get("updates_per_env_step", 1.0), "sac.hidden": h,
+        "smm.disc_hidden": h,
         "train.eval_episodes": scale.get("eval_episodes", 0)})
 
 
@@ -116,7 +119,8 @@ def main(argv=None):
         f"point_star, 3 halls, goal_probs (1, 0, 0) (p* on hall 0's goal), hall lengths {list(xs)}, "
         f"{epochs} epochs of 1000 env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} "
         f"updates per env step, nets {list(base.sac.hidden)}, reward scale {base.smm.reward_scale:g}, "
-        f"{base.train.learning_starts} warm-up steps ({base.train.warmup_actions} actions)); 'reached' = hall 0's goal "
+        f"{base.train.learning_starts} warm-up steps ({base.train.warmup_actions} actions)); 'reached' = "
+        "hall 0's goal "
         "region was entered at least once during training; 'in eval' = by one of the "
         f"{base.train.eval_episodes} evaluation episodes of the mixture after an epoch (z ~ p(z), "
         f"{'sampled' if base.train.eval_actions == 'sample' else 'mean'} actions, as the released code's "

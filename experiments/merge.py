@@ -1,6 +1,6 @@
 """Merges time-to-goal tables (Fig. 2a, 6a, 6b) of runs made apart into one table and plot.
 
-    python -m experiments.merge --out experiments/results/hall_length.md run1/hall_length.md run2/hall_length.md
+    python -m experiments.merge --out experiments/results/hall_length.md a/hall_length.md b/hall_length.md
 
 A figure run in parts (``--at`` / ``--groups``, e.g. to fit each part in a time limit) writes one
 table per part; each row keeps its per-seed epochs ("epochs per seed" column), so the merged cells are
@@ -99,7 +99,8 @@ def paired_table(results: dict, xs, xname: str, budget: int, pairs) -> list[str]
                     continue      # both never reached the goal in any seed: nothing to compare
                 if results[a][x]["n"] != results[b][x]["n"]:
                     raise MergeError(f"--paired {a!r} {b!r}: at {xname} {x:g} they ran {results[a][x]['n']} "
-                                     f"and {results[b][x]['n']} seeds; a paired comparison needs the same seeds")
+                                     f"and {results[b][x]['n']} seeds; a paired comparison needs the same "
+                                     "seeds")
                 p = stats.paired_censored(results[a][x]["first"], results[b][x]["first"], budget)
                 rows.append([f"{a} − {b}", f"{x:g}", f"{p['mean']:+.1f} [{p['lo']:+.1f}, {p['hi']:+.1f}]",
                              f"{p['sooner']} / {p['later']} / {p['ties']} of {p['n']}"])
@@ -131,7 +132,8 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
         parts.sort(key=lambda part: part[0])
         for (a0, a, _, pa), (b0, _, _, pb) in zip(parts, parts[1:]):
             if b0 < a0 + len(a):
-                raise MergeError(f"{label!r} at {first['xname']} {x:g}: seeds {b0}-{a0 + len(a) - 1} are in both "
+                raise MergeError(f"{label!r} at {first['xname']} {x:g}: seeds {b0}-{a0 + len(a) - 1} are in "
+                                 "both "
                                  f"{pa} and {pb}; drop it from one run before merging")
         per_seed = np.concatenate([np.array(part[1]) for part in parts])
         results.setdefault(label, {})[x] = stats.censored_summary(per_seed, first["budget"])
@@ -155,7 +157,8 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
         details = "; ".join(f"{k}: {v.split(' (95% intervals')[0]}" for k, v in t["run"].items())
         if t["merged_from"]:
             details = f"a merged table ({t['path']}), whose runs were: " + " | ".join(t["merged_from"])
-        parts += [f"- run {i} ({cells}){' [stopped early: its table was PARTIAL]' if t['partial'] else ''}: {details}"]
+        parts += [f"- run {i} ({cells}){' [stopped early: its table was PARTIAL]' if t['partial'] else ''}: "
+                  f"{details}"]
     png = out.with_suffix(".png")
     if command:
         parts += [f"- merged with: `{command}`"]
@@ -178,7 +181,8 @@ def main(argv=None):
     p.add_argument("--title", default=None, help="plot title (default: the figure's name and seeds)")
     p.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"),
                    help="add A's epochs minus B's over the same seeds, per setting (repeatable); the "
-                        "experiments give seed i the same key in every run (jax.random.split is partitionable)")
+                        "experiments give seed i the same key in every run (jax.random.split is "
+                        "partitionable)")
     args = p.parse_args(argv)
     try:
         command = shlex.join(["python", "-m", "experiments.merge", *(sys.argv[1:] if argv is None else argv)])

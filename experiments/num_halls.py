@@ -25,14 +25,16 @@ SEEDS = {"smoke": 2, "paper": 20}
 def groups(ks):
     out = {"K=1": ({"smm.num_skills": 1}, {"SAC": SAC, "SMM K=1": {}})}
     for k in ks:
-        out[f"K={k}"] = ({"smm.num_skills": k, "smm.latent_conditional_entropy_coeff": 10.0}, {f"SMM K={k}": {}})
+        out[f"K={k}"] = ({"smm.num_skills": k, "smm.latent_conditional_entropy_coeff": 10.0},
+                         {f"SMM K={k}": {}})
     return out
 
 
 def main(argv=None):
     def extra(p):
         p.add_argument("--hall-length", type=float, default=None, metavar="L",
-                       help="length of every hall (default: the scale's, smoke 5, paper 30; the release's 10); a --set "
+                       help="length of every hall (default: the scale's, smoke 5, paper 30; the release's "
+                            "10); a --set "
                             "env.hall_length would be overridden by each setting's own")
 
     args = command_line.parse_args("num_halls", __doc__, argv, SEEDS, extra)
@@ -49,7 +51,8 @@ def main(argv=None):
         "policies visit more goals (5 seeds, 50% CIs in the paper).",
         f"point_star, uniform goal_probs (p* on every hall's goal), hall length {hall_length:g}, "
         f"halls {list(xs)}, {epochs} epochs of 1000 env steps per run ({base.train.num_envs} envs, "
-        f"{base.train.updates_per_env_step:g} updates per env step, nets {list(base.sac.hidden)}, reward scale "
+        f"{base.train.updates_per_env_step:g} updates per env step, nets {list(base.sac.hidden)}, reward "
+        "scale "
         f"{base.smm.reward_scale:g}); K > 1: latent-conditional coefficient 10. A goal counts as visited "
         "when the agent was inside its region at least once during training.")
     hdr = ["method", "halls", "fraction of goals visited [95% CI]", "goals visited per seed"]
@@ -72,7 +75,8 @@ def main(argv=None):
         ax.set_ylabel("fraction of goals visited")
         ax.set_ylim(-0.05, 1.05)
         ax.legend(fontsize=8)
-        figures.save(fig, rep.png, f"point_star, p* on every goal ({args.scale} scale, {args.seeds} seeds, 95% CI)")
+        figures.save(fig, rep.png, f"point_star, p* on every goal ({args.scale} scale, {args.seeds} seeds, "
+                                   "95% CI)")
 
     def build(x, static):
         return override(base, {"env.num_halls": int(x), "env.goal_probs": [1.0 / x] * x,

@@ -102,7 +102,8 @@ class Report:
         parts += [f"- seeds per setting: {a.seeds} (seeds {first}-{first + a.seeds - 1}; 95% intervals: "
                   "percentile bootstrap over seeds, 10k resamples)",
                   f"- env steps: {self.env_steps:,} in total over {self.runs} runs",
-                  f"- wall time: {wall:.0f} s (compile {self.compile_s:.0f} s summed over programs, run {self.run_s:.0f} s)",
+                  f"- wall time: {wall:.0f} s (compile {self.compile_s:.0f} s summed over programs, run "
+                  f"{self.run_s:.0f} s)",
                   f"- machine: {self.machine}",
                   f"- date: {datetime.date.today().isoformat()}",
                   f"- code: {self.commit}",

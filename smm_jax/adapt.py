@@ -51,7 +51,8 @@ def make_goal_search(cfg: config_lib.Config, env, episodes: int, coeff: float = 
     def search(trained, key):
         policy = trained.sac.policy
         H = 0 if trained.history is None else jax.tree.leaves(trained.history)[0].shape[0]
-        params = jax.tree.map(lambda p: p[None], policy) if H == 0 else history_lib.stacked(trained.history, policy)
+        params = jax.tree.map(lambda p: p[None],
+                              policy) if H == 0 else history_lib.stacked(trained.history, policy)
         filled = jnp.minimum(trained.history_count, min(H, num_policies - 1))   # snapshots to draw from
         newest = (trained.history_count - 1) % max(H, 1)
 

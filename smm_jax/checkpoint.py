@@ -85,7 +85,8 @@ def save(directory, epoch: int, state: Any, keep: int | None = 3) -> Path:
 def restore(path, abstract_state: Any) -> Any:
     """Restores the checkpoint at ``path`` into the structure of ``abstract_state``."""
     with _checkpointer() as ckpt:
-        state = ckpt.restore(Path(path).absolute(), None if abstract_state is None else _strip(abstract_state))
+        state = ckpt.restore(Path(path).absolute(),
+                             None if abstract_state is None else _strip(abstract_state))
     if abstract_state is not None:
         state = _refill(state, abstract_state)
         _check_shapes(state, abstract_state)
@@ -122,7 +123,8 @@ def _check_shapes(state, abstract) -> None:
     for (p, a), (_, b) in zip(got, want):
         if tuple(a.shape) != tuple(b.shape):
             raise CheckpointError(f"{jax.tree_util.keystr(p)} has shape {tuple(a.shape)}, "
-                                  f"this config's state needs {tuple(b.shape)} (a checkpoint of another config?)")
+                                  f"this config's state needs {tuple(b.shape)} (a checkpoint of another "
+                                  "config?)")
 
 
 def restore_latest(directory, abstract_state: Any, warn: Callable[[str], None] | None = None,

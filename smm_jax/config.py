@@ -163,7 +163,8 @@ def _is_leaf(cfg: Config, key: str) -> bool:
     return False
 
 
-def rows(cfg: Config | None = None, env_options: Mapping | None = None) -> list[tuple[str, str, str, bool, str]]:
+def rows(cfg: Config | None = None,
+         env_options: Mapping | None = None) -> list[tuple[str, str, str, bool, str]]:
     """(key, default, allowed, leaf, help) per key, from the fields' declarations; defaults from
     ``cfg`` when given (default: the declarations'), one ``env.OPTION`` row per ``env_options``
     (default: one row that stands for them all)."""
@@ -204,5 +205,6 @@ def markdown() -> str:
              "| key | default | allowed | sweep | help |", "|---|---|---|---|---|"]
     for key, default, allow, leaf, help_ in rows():
         cell = f"`{default}`" if default != "" else ""
-        lines.append(f"| `{key}` | {cell} | {allow} | {'yes' if leaf else ''} | {help_.replace('|', chr(92) + '|')} |")
+        lines.append(f"| `{key}` | {cell} | {allow} | {'yes' if leaf else ''} | "
+                     f"{help_.replace('|', chr(92) + '|')} |")
     return "\n".join(lines) + "\n"

@@ -28,7 +28,8 @@ def load_config_file(path) -> dict:
     suffix = p.suffix.lower()
     kinds = {".toml": "TOML", ".yaml": "YAML", ".yml": "YAML", ".json": "JSON"}
     if suffix not in kinds:
-        raise ConfigError(f"--config {p}: unknown format {suffix or '(no suffix)'!r}; use .toml, .yaml or .json")
+        raise ConfigError(f"--config {p}: unknown format {suffix or '(no suffix)'!r}; use .toml, .yaml or "
+                          ".json")
     try:
         raw = p.read_bytes()
     except OSError as e:

@@ -40,7 +40,8 @@ def override(cfg: Config, updates: Mapping[str, Any], validate_now: bool = True)
     for key, value in updates.items():
         if key == "env.name":
             envs.env_class(value)   # unknown env -> EnvError listing the known ones
-        cfg = config_lib.override(cfg, {key: value}, validate_now=False, env_options=envs.options(cfg.env.name))
+        cfg = config_lib.override(cfg, {key: value}, validate_now=False,
+                                  env_options=envs.options(cfg.env.name))
     return config_lib.validate(cfg) if validate_now else cfg
 
 

@@ -31,7 +31,8 @@ def log_d_of(logits, z):
     return jnp.take_along_axis(jax.nn.log_softmax(logits), z[..., None], -1)[..., 0]
 
 
-def make_discriminator(hidden, num_skills: int, learning_rate, axes, init_scheme: str = "flax") -> Discriminator:
+def make_discriminator(hidden, num_skills: int, learning_rate, axes,
+                       init_scheme: str = "flax") -> Discriminator:
     net = MLP(tuple(hidden), num_skills, init_scheme)
     opt = optax.adam(learning_rate)
     axes = jnp.asarray(tuple(axes))

@@ -42,7 +42,8 @@ class EnvSpec:
     episode_length: int
     num_goals: int
     axes: tuple                      # observation axes of q(s|z) and (by default) d(z|s)
-    grid: histogram.Grid | None      # visit counts (and the histogram q); None: no bounds, and nothing needs them
+    # visit counts (and the histogram q); None: no bounds, and nothing needs them
+    grid: histogram.Grid | None
     compiler_options: dict | None = None   # XLA options for the programs that hold the env
 
 
@@ -93,7 +94,8 @@ def spec_of(cfg: config_lib.Config, env) -> EnvSpec:
     if cfg.density.bounds is not None:
         bounds = cfg.density.bounds
         if len(bounds) != len(axes):
-            raise need(f"density.bounds must give one [lo, hi] per density axis {list(axes)}; got {len(bounds)}")
+            raise need(f"density.bounds must give one [lo, hi] per density axis {list(axes)}; got "
+                       f"{len(bounds)}")
     elif set(axes) <= set(env_axes):
         bounds = [env.density_bounds[env_axes.index(a)] for a in axes]
     else:
@@ -104,7 +106,8 @@ def spec_of(cfg: config_lib.Config, env) -> EnvSpec:
     if grid is None and needs_grid(cfg):
         bonus = cfg.bonus.kind in ("count", "pseudocount")
         what = f"bonus.kind={cfg.bonus.kind}" if bonus else "density.kind=histogram"
-        raise need(f"{what} needs density.bounds: {name} declares no bounds for density axes {list(axes)}; set "
+        raise need(f"{what} needs density.bounds: {name} declares no bounds for density axes {list(axes)}; "
+                   "set "
                    "density.axes (observation indices) and density.bounds (one [lo, hi] per axis), e.g. "
                    "--set 'density.axes=[0]' --set 'density.bounds=[[-1,1]]'")
     options = getattr(env, "compiler_options", None)

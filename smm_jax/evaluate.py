@@ -18,7 +18,8 @@ the mixture fictitious play averages (paper, App. A). For each group:
   * ``entropy``: entropy (nats) of the visited-state histogram on the grid (the "state entropy of
     visited xy" for the star mazes, whose grid is xy);
   * ``episode_return``: mean env return of an episode;
-  * ``xy``: (episodes, T, 2) the first two grid axes (else density axes) of each step, for drawing trajectories;
+  * ``xy``: (episodes, T, 2) the first two grid axes (else density axes) of each step, for drawing
+  trajectories;
   * star mazes also: ``hall_visits`` (fraction of visits in the centre and in each hall),
     ``tv_to_target`` and ``kl_to_target`` (total variation and KL(visits || p*) on the grid).
 """
@@ -62,7 +63,8 @@ def target_distribution(cfg, env, grid, sub: int = 8):
     d = jnp.stack(jnp.meshgrid(offsets, offsets, indexing="ij"), -1).reshape(-1, 2) * grid.bin_width
     xy = cell_centres(grid)[:, None, :2] + d[None]                             # (cells, sub^2, 2)
     log_p = cfg.smm.rl_coeff * cfg.smm.reward_scale * star.r_goal(xy)
-    w = jnp.where(star.free(xy, margin=float(getattr(env, "radius", 0.0))), jnp.exp(log_p - jnp.max(log_p)), 0.0)
+    w = jnp.where(star.free(xy, margin=float(getattr(env, "radius", 0.0))), jnp.exp(log_p - jnp.max(log_p)),
+                  0.0)
     w = jnp.mean(w, axis=1)
     return w / jnp.sum(w)
 
@@ -73,7 +75,8 @@ def distances_to_target(counts, p_star):
     p = c / jnp.maximum(jnp.sum(c), 1e-12)
     tv = 0.5 * jnp.sum(jnp.abs(p - p_star))
     ok = (p > 0) & (p_star > 0)
-    kl = jnp.sum(jnp.where(ok, p * (jnp.log(jnp.where(ok, p, 1.0)) - jnp.log(jnp.where(ok, p_star, 1.0))), 0.0))
+    kl = jnp.sum(jnp.where(ok, p * (jnp.log(jnp.where(ok, p, 1.0)) - jnp.log(jnp.where(ok, p_star, 1.0))),
+                           0.0))
     return tv, kl
 
 
@@ -88,11 +91,11 @@ def hall_fractions(counts, env, grid):
 def make_rollout(cfg, env, horizon: int | None = None, actions: str = "sample", spec=None):
     """``rollout(params, actor, z, key) -> (obs (E, T, obs), goal (E, T), reward (E, T), alive (E, T))``.
 
-    ``params`` is a stack of policy params with a leading axis; episode e acts with
-    ``params[actor[e]]`` and skill ``z[e]``; actions are sampled (the stochastic policy whose state
-    marginal was trained), or with ``actions="mean"`` the tanh of the policy's mean. ``alive`` is 1 up to and including the step that ends the episode (an env
-    that terminates, as ant_star does) and 0 after it, where the scan keeps stepping; the goal is
-    then -1 and the reward 0, so the steps after a termination count nowhere. ``spec``: the env's
+    ``params`` is a stack of policy params with a leading axis; episode e acts with ``params[actor[e]]`` and
+    skill ``z[e]``; actions are sampled (the stochastic policy whose state marginal was trained), or with
+    ``actions="mean"`` the tanh of the policy's mean. ``alive`` is 1 up to and including the step that ends
+    the episode (an env that terminates, as ant_star does) and 0 after it, where the scan keeps stepping; the
+    goal is then -1 and the reward 0, so the steps after a termination count nowhere. ``spec``: the env's
     ``EnvSpec`` under ``cfg``, when the caller has it."""
     K = cfg.smm.num_skills
     spec = spec_of(cfg, env) if spec is None else spec
@@ -195,7 +198,8 @@ def evaluate_seeds(cfg, env, raw: dict, seeds: list[int], episodes: int = 16, se
     per_seed, trajectories = {}, None
     for i, s in enumerate(seeds):
         pick = (lambda x: x) if len(seeds) == 1 else (lambda x, i=i: x[i])
-        out = jax.device_get(run(jax.tree.map(pick, policy), None if history is None else jax.tree.map(pick, history),
+        out = jax.device_get(run(jax.tree.map(pick, policy),
+                                 None if history is None else jax.tree.map(pick, history),
                                  pick(np.asarray(count)), jax.random.fold_in(key, i)))
         per_seed[s] = {g: {"coverage": np.asarray(out[g]["coverage"]).tolist(),
                            "goals_reached": int(out[g]["goals_reached"]), "entropy": float(out[g]["entropy"]),
@@ -206,7 +210,8 @@ def evaluate_seeds(cfg, env, raw: dict, seeds: list[int], episodes: int = 16, se
     mean = {}
     for g in ev.groups:
         rows = [per_seed[s][g] for s in seeds]
-        mean[g] = {"coverage": np.mean([r["coverage"] for r in rows], axis=0).tolist() if ev.num_goals else [],
+        mean[g] = {"coverage": (np.mean([r["coverage"] for r in rows], axis=0).tolist()
+                                if ev.num_goals else []),
                    "goals_reached": float(np.mean([r["goals_reached"] for r in rows])),
                    "entropy": float(np.mean([r["entropy"] for r in rows])),
                    "episode_return": float(np.mean([r["episode_return"] for r in rows]))}
@@ -226,7 +231,8 @@ def eval_table(title: str, result: dict) -> str:
     if goals:
         head += "  coverage per goal (" + " ".join(f"g{i}" for i in range(goals)) + ")"
     where = f", checkpoint {result['checkpoint']}" if "checkpoint" in result else ""
-    lines = [f"{title}{where}, {result['episodes']} episodes per group, mean over {len(result['seeds'])} seed(s); "
+    lines = [f"{title}{where}, {result['episodes']} episodes per group, mean over {len(result['seeds'])} "
+             "seed(s); "
              f"entropy in nats (max {result['max_entropy']:.2f})", head]
     for g, r in result["mean"].items():
         line = f"{g:<12} {r['episode_return']:>8.3f} {r['entropy']:>8.3f} {r['goals_reached']:>6.2f}"

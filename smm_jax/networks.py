@@ -37,9 +37,11 @@ class MLP(nn.Module):
     def __call__(self, x):
         rlkit = self.init_scheme == "rlkit"
         for h in self.hidden:
-            kw = {"kernel_init": _uniform(h ** -0.5), "bias_init": nn.initializers.constant(0.1)} if rlkit else {}
+            kw = {"kernel_init": _uniform(h ** -0.5),
+                  "bias_init": nn.initializers.constant(0.1)} if rlkit else {}
             x = nn.relu(nn.Dense(h, **kw)(x))
-        kw = {"kernel_init": _uniform(self.last_bound), "bias_init": _uniform(self.last_bound)} if rlkit else {}
+        kw = {"kernel_init": _uniform(self.last_bound),
+              "bias_init": _uniform(self.last_bound)} if rlkit else {}
         return nn.Dense(self.out, **kw)(x)
 
 
@@ -51,7 +53,8 @@ class Policy(nn.Module):
 
     @nn.compact
     def __call__(self, s, z):
-        out = MLP(self.hidden, 2 * self.action_size, self.init_scheme, POLICY_LAST)(jnp.concatenate([s, z], -1))
+        out = MLP(self.hidden, 2 * self.action_size, self.init_scheme,
+                  POLICY_LAST)(jnp.concatenate([s, z], -1))
         mean, log_std = jnp.split(out, 2, axis=-1)
         return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
 

@@ -66,7 +66,8 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
     """``c`` is a SACConfig; returns the networks and the pure init / update / act functions."""
     v1 = c.variant == "v1"
     policy = Policy(tuple(c.hidden), action_size, c.net_init)
-    Q = QEnsemble(tuple(c.hidden), 1 if v1 else 2, c.net_init)   # Q and V: the critic (q is the density q(s|z))
+    # Q and V: the critic (q is the density q(s|z))
+    Q = QEnsemble(tuple(c.hidden), 1 if v1 else 2, c.net_init)
     V = MLP(tuple(c.hidden), 1, c.net_init)
     policy_opt = optax.adam(c.learning_rate)
     critic_opt = optax.adam(c.learning_rate)   # Adam is elementwise: one optimizer over Q and V is two
@@ -136,7 +137,8 @@ def make_sac(c, obs_size: int, action_size: int, num_skills: int) -> SAC:
         gq, gp = optim.after_all((gq, gp))   # both joined: no parameter copied before its in-place step
         critic, critic_opt_state = optim.apply(critic_opt, st.critic, st.critic_opt, gq)
         policy_params, policy_opt_state = optim.apply(policy_opt, st.policy, st.policy_opt, gp)
-        st = st.replace(critic=critic, critic_opt=critic_opt_state, policy=policy_params, policy_opt=policy_opt_state)
+        st = st.replace(critic=critic, critic_opt=critic_opt_state, policy=policy_params,
+                        policy_opt=policy_opt_state)
         entropy = -jnp.mean(logp)
         la = jnp.zeros(())
         if c.action_entropy and c.learn_alpha:

@@ -65,9 +65,11 @@ class SACConfig:
     init_alpha: float = leaf(1.0, "alpha, fixed at this value unless learn_alpha", gt=0)
     alpha_learning_rate: float = leaf(3e-4, "Adam learning rate of alpha (learn_alpha)", gt=0)
     hidden: tuple = static((300, 300), "hidden layer sizes of the policy, Q and V", ge=1)
-    net_init: str = static("rlkit", "init of the policy, Q, V, d(z|s) and ICM: rlkit (released) | flax (flax's "
+    net_init: str = static("rlkit", "init of the policy, Q, V, d(z|s) and ICM: rlkit (released) | flax "
+                                    "(flax's "
                            "defaults)", choices=("rlkit", "flax"))
-    variant: str = static("v1", "v1: Q + V (released, rlkit) | twin_q: two Q heads, no V", choices=("v1", "twin_q"))
+    variant: str = static("v1", "v1: Q + V (released, rlkit) | twin_q: two Q heads, no V",
+                          choices=("v1", "twin_q"))
     policy_reg: float = leaf(1e-3, "L2 on the policy's mean and log std (released)")
     action_entropy: bool = static(True, "False: no entropy term at all (Fig. 6a ablation)")
     learn_alpha: bool = static(False, "True: tune alpha to target_entropy (the paper fixes it at 1)")
@@ -120,7 +122,8 @@ class BonusConfig:
     pg_scale: float = leaf(1.0, "pseudocount: c in N = 1/(exp(c/sqrt(n) PG) - 1)")
     pg_decay: bool = static(False, "pseudocount: scale c/sqrt(n) (True) or c")
     icm_variant: str = static("released", "released | pathak (smm_jax.icm)", choices=("released", "pathak"))
-    icm_hidden: tuple = static((300, 300), "hidden layer sizes of phi and f (the released code's net_size)", ge=1)
+    icm_hidden: tuple = static((300, 300), "hidden layer sizes of phi and f (the released code's net_size)",
+                               ge=1)
     icm_embed: int = static(300, "size of the embedding phi(s)")
     icm_learning_rate: float = leaf(1e-3, "Adam learning rate of the ICM", gt=0)
     icm_forward_weight: float = leaf(0.2, "pathak only: beta")

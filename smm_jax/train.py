@@ -52,7 +52,8 @@ from smm_jax.sac import Batch, SACState, make_sac
 @struct.dataclass
 class TrainState:
     env_state: Any           # batched brax State (EpisodeWrapper) of the num_envs envs
-    first_state: Any         # train.reset = "first": their first reset states, swapped in when an episode ends
+    # train.reset = "first": their first reset states, swapped in when an episode ends
+    first_state: Any
     z: jax.Array             # (N,) skill of each env's episode
     actor: jax.Array         # (N,) policy acting this episode: H = current, else a history slot
     ep_return: jax.Array     # (N,) env return of the running episodes
@@ -61,7 +62,8 @@ class TrainState:
     q: Any                   # the VAE density's state (None for the histogram: its counts are visits)
     bonus: Any               # the baseline bonus's state (ICM's; else None)
     z_logits: jax.Array      # (K,) p(z) that new episodes draw z from (uniform; test-time posterior)
-    visits: Any              # per-skill counts of every collected state (= q for the histogram; None: no grid)
+    # per-skill counts of every collected state (= q for the histogram; None: no grid)
+    visits: Any
     buffer: replay.Buffer
     history: Any             # (H, ...) stacked policy snapshots (None when H = 0)
     history_count: jax.Array  # snapshots taken so far
@@ -204,7 +206,8 @@ def make_train(cfg: config_lib.Config, env=None):
             bonus_state, r_bonus, m_b = bonus.apply(ts.bonus, b, ts.visits, ts.env_steps, gain)
             terms["reward_bonus"] = bc.coeff * r_bonus
             r = r + terms["reward_bonus"]
-        sac_state, m_sac = sac.update(ts.sac, Batch(b["s"], jax.nn.one_hot(z, K), b["a"], r, b["s2"], b["done"]),
+        sac_state, m_sac = sac.update(ts.sac,
+                                      Batch(b["s"], jax.nn.one_hot(z, K), b["a"], r, b["s2"], b["done"]),
                                       key)
         m = {**m_q, **m_d, **m_b, **{k: jnp.mean(v) for k, v in terms.items()}, **m_sac,
              "reward": jnp.mean(r), "log_q": jnp.mean(log_q)}
@@ -253,7 +256,8 @@ def make_train(cfg: config_lib.Config, env=None):
                    "r_env": jnp.zeros(()), "s2": env_state.obs[0], "done": jnp.zeros(()),
                    "truncation": jnp.zeros(())}
         ts = TrainState(
-            env_state=env_state, first_state=env_state if t.reset == "first" else None, z=jax.random.randint(k_z, (N,), 0, K),
+            env_state=env_state, first_state=env_state if t.reset == "first" else None,
+            z=jax.random.randint(k_z, (N,), 0, K),
             actor=jnp.full((N,), H, jnp.int32), ep_return=jnp.zeros(N), sac=sac_state, d=init_d(k_d),
             q=density.init(k_q), bonus=bonus.init(k_bonus), z_logits=jnp.zeros(K),
             visits=None if grid is None else histogram.init(K, grid),
@@ -284,7 +288,8 @@ def make_train(cfg: config_lib.Config, env=None):
         if E > 0:   # E episodes of the mixture (z ~ p(z)), from a key of their own: the run is unchanged
             k_z, k_roll = jax.random.split(jax.random.fold_in(ts.rng, 1))
             z = jax.random.categorical(k_z, ts.z_logits, shape=(E,))
-            _, goal, reward, _ = rollout(jax.tree.map(lambda p: p[None], ts.sac.policy), jnp.zeros(E, jnp.int32), z,
+            _, goal, reward, _ = rollout(jax.tree.map(lambda p: p[None], ts.sac.policy),
+                                         jnp.zeros(E, jnp.int32), z,
                                          k_roll)
             metrics["eval_return"] = jnp.mean(jnp.sum(reward, -1))
             entered = jnp.any(goal[..., None] == jnp.arange(num_goals), axis=1)          # (E, goals)

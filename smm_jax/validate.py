@@ -87,8 +87,9 @@ def validate(cfg):
     need(t.batch_size <= t.buffer_capacity, "train.batch_size",
          f"<= train.buffer_capacity={t.buffer_capacity} (got {t.batch_size})")
     if q.bounds is not None:
-        need(all(isinstance(b, tuple) and len(b) == 2 and all(isinstance(x, (int, float)) for x in b) and b[0] < b[1]
-                 for b in q.bounds), "density.bounds", f"a list of [lo, hi] pairs with lo < hi (got {list(q.bounds)})")
+        need(all(isinstance(b, tuple) and len(b) == 2 and all(isinstance(x, (int, float)) for x in b)
+                 and b[0] < b[1] for b in q.bounds),
+             "density.bounds", f"a list of [lo, hi] pairs with lo < hi (got {list(q.bounds)})")
         need(q.axes is None or len(q.axes) == len(q.bounds), "density.bounds",
              f"one [lo, hi] per axis of density.axes={list(q.axes or ())} (got {len(q.bounds)})")
     need(d.history_prob == 0.0 or d.history_size > 0, "smm.history_prob",

@@ -23,7 +23,8 @@ os.environ["XLA_FLAGS"] = _flags
 # workers in this order (pyproject: --no-loadscope-reorder; its default order is by number of
 # tests, which queued the heaviest files last), so the small files fill the gaps at the end instead
 # of a heavy one starting last. A file not listed here runs first.
-HEAVIEST_FIRST = ("test_experiments.py", "test_fetch.py", "test_fetch_table.py", "test_point_star_learning.py", "test_point_star.py",
+HEAVIEST_FIRST = ("test_experiments.py", "test_fetch.py", "test_fetch_table.py",
+                  "test_point_star_learning.py", "test_point_star.py",
                   "test_train.py", "test_env_spec.py", "test_cli.py", "test_bonus.py", "test_ant_star.py",
                   "test_parallel.py", "test_envs.py", "test_sac.py", "test_checkpoint.py")
 

@@ -26,7 +26,8 @@ SMALL = {"train.total_env_steps": 1500, "train.steps_per_epoch": 500, "train.lea
          "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16)}
 RUNS = {   # name: (env, method, overrides)
     "point_smm": ("point_star", "smm", {}),
-    "point_smm_history": ("point_star", "smm", {"smm.history_prob": 0.5, "smm.history_sampling": "exponential"}),
+    "point_smm_history": ("point_star", "smm", {"smm.history_prob": 0.5,
+                                                "smm.history_sampling": "exponential"}),
     "point_sac": ("point_star", "sac", {}),
     "point_count": ("point_star", "count", {}),
     "point_pseudocount_vae": ("point_star", "pseudocount", {}),

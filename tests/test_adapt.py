@@ -22,7 +22,8 @@ class PushRight(Env):
 
     def reset(self, rng):
         zero = jnp.zeros(())
-        return State(pipeline_state=None, obs=jnp.zeros(1), reward=zero, done=zero, metrics={"goal": -jnp.ones(())})
+        return State(pipeline_state=None, obs=jnp.zeros(1), reward=zero, done=zero,
+                     metrics={"goal": -jnp.ones(())})
 
     def step(self, state, action):
         goal = jnp.where(action[0] > 0, 0.0, -1.0)
@@ -63,7 +64,8 @@ def _trained(push_skill, snapshots=None, count=None):
     """A trained state's stand-in; ``snapshots`` in ring slot order, ``count`` taken so far (default: one each)."""
     policy = _policy(push_skill)
     if snapshots is None:
-        return SimpleNamespace(sac=SimpleNamespace(policy=policy), history=None, history_count=jnp.zeros((), jnp.int32))
+        return SimpleNamespace(sac=SimpleNamespace(policy=policy), history=None,
+                               history_count=jnp.zeros((), jnp.int32))
     hist = jax.tree.map(lambda *xs: jnp.stack(xs), *snapshots)
     return SimpleNamespace(sac=SimpleNamespace(policy=policy), history=hist,
                            history_count=jnp.asarray(len(snapshots) if count is None else count, jnp.int32))
@@ -73,7 +75,8 @@ def test_posterior_is_the_released_formula():
     s, n = jnp.array([0.0, 3.0, 1.0]), jnp.array([2.0, 4.0, 5.0])
     for coeff in (1.0, 5.0):
         want = (1 + np.asarray(s)) / (coeff + np.asarray(n))
-        np.testing.assert_allclose(np.exp(np.asarray(pz_posterior(s, n, coeff=coeff))), want / want.sum(), rtol=1e-6)
+        np.testing.assert_allclose(np.exp(np.asarray(pz_posterior(s, n, coeff=coeff))), want / want.sum(),
+                                   rtol=1e-6)
 
 
 def test_goal_search_moves_p_z_to_the_skill_that_reaches_the_goal():

@@ -20,5 +20,6 @@ def test_summed_scan_equals_per_leaf_sums_and_keeps_dtypes():
     assert total["count"].dtype == jnp.int32 and int(total["count"]) == 3
     np.testing.assert_allclose(total["loss"], 0.5 * xs.sum(), rtol=1e-6)
     np.testing.assert_allclose(total["vec"], [xs.sum(), -xs.sum(), (xs * xs).sum()], rtol=1e-6)
-    _, total = summed_scan(lambda c, _: body(c, jnp.asarray(2.0)), 0, zeros, None, length=3)   # xs=None, length
+    # xs=None, length
+    _, total = summed_scan(lambda c, _: body(c, jnp.asarray(2.0)), 0, zeros, None, length=3)
     assert int(total["count"]) == 3 and float(total["loss"]) == 3.0

@@ -38,7 +38,8 @@ def test_pseudocount_of_the_histogram_is_the_empirical_count():
     # 1/(exp(PG) - 1) = N (n + 1) / (n - N): the empirical count up to O(N / n)
     np.testing.assert_allclose(n_hat, count * (n + 1) / (n - count), rtol=1e-3)
     np.testing.assert_allclose(n_hat, count, rtol=0.1)
-    np.testing.assert_allclose(np.asarray(pseudocount_bonus(before, after, 1.0)), 1 / np.sqrt(n_hat), rtol=1e-3)
+    np.testing.assert_allclose(np.asarray(pseudocount_bonus(before, after, 1.0)), 1 / np.sqrt(n_hat),
+                               rtol=1e-3)
     assert float(pseudocount_bonus(jnp.zeros(()), jnp.zeros(()), 1.0)) == 0.0    # no gain, no bonus
 
 
@@ -51,7 +52,8 @@ def _transitions():
 
 @pytest.mark.parametrize("variant", ["released", "pathak"])
 def test_icm_bonus_decreases_on_repeated_transitions(variant):
-    icm = make_icm(obs_size=3, action_size=2, hidden=(32, 32), embed=8, learning_rate=1e-3, forward_weight=0.2,
+    icm = make_icm(obs_size=3, action_size=2, hidden=(32, 32), embed=8, learning_rate=1e-3,
+                   forward_weight=0.2,
                    variant=variant)
     st = icm.init(jax.random.key(0))
     s, a, s2 = _transitions()
@@ -68,7 +70,8 @@ def test_icm_bonus_decreases_on_repeated_transitions(variant):
 def test_icm_variants_differ_where_the_release_does(variant):
     """The release's ICM: a linear inverse model, and the forward loss trains phi; pathak's: an MLP
     inverse model, and phi sees the forward loss through a stop-gradient."""
-    icm = make_icm(obs_size=3, action_size=2, hidden=(32, 32), embed=8, learning_rate=1e-3, forward_weight=0.2,
+    icm = make_icm(obs_size=3, action_size=2, hidden=(32, 32), embed=8, learning_rate=1e-3,
+                   forward_weight=0.2,
                    variant=variant, init_scheme="rlkit")
     params = icm.init(jax.random.key(0)).params
     inverse_layers = params["params"]["inverse_model"]
@@ -96,7 +99,8 @@ def test_baseline_presets_are_the_released_codes():
 def test_each_baseline_trains_on_the_shared_trainer(method):
     cfg = override(default_config("two_state", method), {
         "train.total_env_steps": 2000, "train.steps_per_epoch": 500, "train.learning_starts": 500,
-        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25, "sac.hidden": (16, 16),
+        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
+        "sac.hidden": (16, 16),
         "bonus.icm_hidden": (16, 16), "density.vae_hidden": 16, "density.vae_code": 8})
     assert cfg.smm.num_skills == 1 and cfg.smm.state_entropy_coeff == 0.0 and cfg.bonus.kind == method
     ts, m = jax.jit(make_train(cfg, envs.make("two_state")))(jax.random.key(0))

@@ -8,7 +8,8 @@ import pytest
 from smm_jax import checkpoint, default_config, make_train, override
 
 TINY = {"train.total_env_steps": 1024, "train.steps_per_epoch": 256, "train.learning_starts": 256,
-        "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16), "smm.num_skills": 2, "train.updates_per_env_step": 0.125}
+        "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16), "smm.num_skills": 2,
+        "train.updates_per_env_step": 0.125}
 
 
 @pytest.fixture(scope="module")

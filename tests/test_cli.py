@@ -20,7 +20,8 @@ from smm_jax.runner import Hooks, Runner
 from smm_jax.runs import MetricsLog, read_metrics
 
 TINY = ["--env", "two_state", "--set", "train.total_env_steps=2560", "--set", "train.steps_per_epoch=512",
-        "--set", "train.learning_starts=512", "--set", "sac.hidden=[32,32]", "--set", "smm.disc_hidden=[32,32]",
+        "--set", "train.learning_starts=512", "--set", "sac.hidden=[32,32]", "--set",
+        "smm.disc_hidden=[32,32]",
         "--set", "train.updates_per_env_step=0.125", "--checkpoint-every", "2", "--quiet"]
 
 
@@ -73,7 +74,8 @@ def test_train_writes_run_dir(run):
     from smm_jax import default_config, from_dict, to_dict
 
     names = {p.name for p in run.iterdir()}
-    assert {"run.json", "config.json", "metrics.jsonl", "tb", "checkpoints", "heatmap.png", "curves.png"} <= names
+    assert {"run.json", "config.json", "metrics.jsonl", "tb", "checkpoints", "heatmap.png",
+            "curves.png"} <= names
     cfg = from_dict(json.loads((run / "config.json").read_text()))
     assert cfg.env.name == "two_state" and cfg.train.steps_per_epoch == 512 and cfg.sac.hidden == (32, 32)
     assert to_dict(cfg) == json.loads((run / "config.json").read_text())

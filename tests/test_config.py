@@ -44,7 +44,8 @@ def test_evaluation_keys_are_checked():
 def test_env_options_are_checked_where_the_config_meets_the_env():
     cfg = override(default_config("point_star"), {"env.hall_length": "20", "env.num_halls": 5})
     assert cfg.env.kwargs() == {"hall_length": 20.0, "num_halls": 5}    # typed like the env's defaults
-    with pytest.raises(ConfigError, match=r"^unknown config key 'env.hal_length'; did you mean 'env.hall_length'\? "
+    with pytest.raises(ConfigError, match=r"^unknown config key 'env.hal_length'; did you mean "
+                                          r"'env.hall_length'\? "
                                           r"point_star's options: num_halls, hall_length, "):
         override(cfg, {"env.hal_length": 3})
     with pytest.raises(envs.EnvError, match="unknown env 'point_sta'"):
@@ -63,14 +64,16 @@ def _declared():
                 yield (f.name if section == "method" else f"{section}.{f.name}"), f
 
 
-@pytest.mark.parametrize("key,f", [kf for kf in _declared() if kf[1].metadata["choices"]], ids=lambda x: str(x)[:40])
+@pytest.mark.parametrize("key,f", [kf for kf in _declared() if kf[1].metadata["choices"]],
+                         ids=lambda x: str(x)[:40])
 def test_every_declared_choice_is_checked(key, f):
     """A field's choices are declared with it, and validate takes them from there."""
     for value in f.metadata["choices"]:
         if key == "method":
             continue   # a method brings its presets: default_config(env, method) is its door
         override(default_config("two_state"), {key: value})
-    with pytest.raises(ConfigError, match=f"^{key} must be one of {', '.join(map(str, f.metadata['choices']))}$"):
+    with pytest.raises(ConfigError, match=f"^{key} must be one of "
+                                          f"{', '.join(map(str, f.metadata['choices']))}$"):
         override(default_config("two_state"), {key: "nope"})
 
 

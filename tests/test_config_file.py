@@ -51,7 +51,8 @@ def test_the_three_formats_give_the_same_keys_and_config(tmp_path):
     configs = [to_dict(override(default_config("two_state"), f)) for f in flats.values()]
     assert all(c == configs[0] for c in configs)
     c = configs[0]
-    assert (c["method"], c["train.num_envs"], c["sac.hidden"], c["sac.learning_rate"], c["sac.learn_alpha"]) == \
+    assert (c["method"], c["train.num_envs"], c["sac.hidden"], c["sac.learning_rate"],
+            c["sac.learn_alpha"]) == \
         ("sac", 4, [16, 16], 1e-3, True)
     assert c["env.episode_length"] == 50
 

@@ -23,7 +23,8 @@ def test_histogram_log_prob_matches_numpy_counts():
     # unseen bin -> floor count; off-grid states land in the edge bin
     empty = histogram.init(1, grid)
     assert float(histogram.log_prob(empty, jnp.zeros((1, 2)), jnp.zeros(1, jnp.int32), 1.0)[0]) == 0.0
-    assert int(histogram.bin_index(grid, jnp.array([5.0, -3.0]))) == int(histogram.bin_index(grid, jnp.array([0.9, 0.1])))
+    assert (int(histogram.bin_index(grid, jnp.array([5.0, -3.0])))
+            == int(histogram.bin_index(grid, jnp.array([0.9, 0.1]))))
 
 
 def test_histogram_bins_are_the_released_floor_of_s_over_the_width():

@@ -19,7 +19,8 @@ from smm_jax.env_spec import spec_of
 SMALL = {"train.total_env_steps": 512, "train.steps_per_epoch": 256, "train.num_envs": 4,
          "train.learning_starts": 128, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
          "sac.hidden": (32, 32), "smm.disc_hidden": (32, 32)}
-HIST = {"smm.num_skills": 2, "density.axes": (0,), "density.bounds": ((-1.0, 1.0),), "density.bin_width": 0.25}
+HIST = {"smm.num_skills": 2, "density.axes": (0,), "density.bounds": ((-1.0, 1.0),),
+        "density.bin_width": 0.25}
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,8 @@ def test_brax_registry_names_options_and_near_misses():
     with pytest.raises(envs.EnvError, match="unknown option 'episode_lenght'.*did you mean 'episode_length'"):
         envs.make("brax:inverted_pendulum", episode_lenght=5)
     cfg = default_config("brax:hopper", method="sac")
-    assert override(cfg, {"env.terminate_when_unhealthy": False}).env.kwargs() == {"terminate_when_unhealthy": False}
+    assert override(cfg,
+                    {"env.terminate_when_unhealthy": False}).env.kwargs() == {"terminate_when_unhealthy": False}
 
 
 def test_our_envs_declare_everything_and_stock_brax_envs_take_it_from_the_config(pendulum):
@@ -88,7 +90,8 @@ def test_an_env_that_is_not_brax_and_declares_no_episode_length_is_one_line():
     del env.default_episode_length
     cfg = override(default_config("two_state"), {"train.total_env_steps": 64, "train.steps_per_epoch": 32,
                                                  "train.learning_starts": 32, "train.batch_size": 8})
-    with pytest.raises(ConfigError, match="^TwoState declares no episode length and is not one of brax's registered "
+    with pytest.raises(ConfigError, match="^TwoState declares no episode length and is not one of brax's "
+                                          "registered "
                                           "envs .*; set env.episode_length to an integer >= 1") as e:
         make_train(cfg, env)
     assert "\n" not in str(e.value)
@@ -99,8 +102,10 @@ def test_an_env_that_is_not_brax_and_declares_no_episode_length_is_one_line():
     ({"env.episode_length": 100}, "density.kind=histogram needs density.bounds.*set density.axes"),
     ({"env.episode_length": 100, "density.axes": (7,)}, "density.axes must be indices < InvertedPendulum's "
                                                         "observation size 4"),
-    ({"env.episode_length": 100, "density.axes": (0, 1), "density.bounds": ((-1, 1),)}, "density.bounds must"),
-    ({"env.episode_length": 100, "bonus.kind": "count", "density.kind": "vae"}, "bonus.kind=count needs density.bounds"),
+    ({"env.episode_length": 100, "density.axes": (0, 1), "density.bounds": ((-1, 1),)},
+     "density.bounds must"),
+    ({"env.episode_length": 100, "bonus.kind": "count", "density.kind": "vae"},
+     "bonus.kind=count needs density.bounds"),
 ])
 def test_a_missing_value_is_one_line_before_anything_compiles(pendulum, updates, expect):
     cfg = override(default_config("point_star"), {**SMALL, "smm.num_skills": 2}, validate_now=False)
@@ -119,7 +124,8 @@ def test_bounds_are_checked_as_config():
 def test_sac_and_smm_train_on_a_stock_brax_env(pendulum):
     base = override(default_config("point_star", method="sac"), {**SMALL, "env.episode_length": 100})
     for cfg in (base, override(base, {"method": "smm", **HIST, "smm.state_entropy_coeff": 1.0,
-                                      "smm.latent_conditional_entropy_coeff": 1.0, "smm.latent_entropy_coeff": 1.0})):
+                                      "smm.latent_conditional_entropy_coeff": 1.0,
+                                      "smm.latent_entropy_coeff": 1.0})):
         ts, m = jax.jit(make_train(cfg, pendulum))(jax.random.key(0))
         assert m["updates"].tolist() == [32, 64] and m["goal_hits"].shape == (2, 0)
         for k in ("critic_loss", "actor_loss", "episode_return", "reward", "disc_loss"):
@@ -136,8 +142,10 @@ def test_cli_trains_a_brax_env(tmp_path, capsys):
     out = tmp_path / "run"
     sets = [f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}" for k, v in SMALL.items()
             if k != "train.total_env_steps"]
-    argv = ["train", "--env", "brax:inverted_pendulum", "--set", "density.axes=[0]", "--set", "density.bounds=[[-1,1]]",
-            "--set", "smm.num_skills=2", "--set", "density.bin_width=0.25", "--steps", "512", "--out", str(out)]
+    argv = ["train", "--env", "brax:inverted_pendulum", "--set", "density.axes=[0]", "--set",
+            "density.bounds=[[-1,1]]",
+            "--set", "smm.num_skills=2", "--set", "density.bin_width=0.25", "--steps", "512", "--out",
+            str(out)]
     assert main(argv + sum((["--set", s] for s in sets), [])) == 0
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and all(np.isfinite(r["critic_loss"]) for r in rows)
@@ -154,8 +162,10 @@ def test_an_envs_compiler_options_reach_every_program_that_holds_it(monkeypatch)
     from experiments import engine
     from smm_jax.runner import Runner
 
-    cfg = override(default_config("two_state", "smm"), {"train.total_env_steps": 64, "train.steps_per_epoch": 32,
-                                                             "train.learning_starts": 32, "train.batch_size": 8})
+    cfg = override(default_config("two_state", "smm"),
+                   {"train.total_env_steps": 64, "train.steps_per_epoch": 32,
+                                                             "train.learning_starts": 32,
+                    "train.batch_size": 8})
     env = envs.make("two_state")
     assert spec_of(cfg, env).compiler_options is None and make_train(cfg, env).compiler_options is None
     env.compiler_options = {"xla_no_such_option_here": True}

@@ -40,7 +40,8 @@ def test_bad_kwargs_name_the_field():
         Star(goal_probs=(1.0, -0.5, 0.5))
 
 
-@pytest.mark.parametrize("name", ["point_star", pytest.param("ant_star", marks=pytest.mark.slow), "fetch_table"])
+@pytest.mark.parametrize("name", ["point_star", pytest.param("ant_star", marks=pytest.mark.slow),
+                                  "fetch_table"])
 def test_reset_without_forward_steps_as_brax_init(name):     # point_star: its MJX physics
     """envs.mjx_init.kinematic_init skips mjx.forward's dynamics and collision passes: the reset
     state has brax's structure, positions and observations, and two steps later every leaf of the

@@ -25,7 +25,8 @@ def test_target_distribution_and_distances_on_the_star_grid():
     one = np.zeros_like(p)
     one[np.argmax(p)] = 5.0                      # all visits in one goal cell
     tv, kl = distances_to_target(jnp.asarray(one), jnp.asarray(p))
-    assert float(tv) == pytest.approx(1 - p.max(), rel=1e-5) and float(kl) == pytest.approx(-np.log(p.max()), rel=1e-5)
+    assert float(tv) == pytest.approx(1 - p.max(),
+                                      rel=1e-5) and float(kl) == pytest.approx(-np.log(p.max()), rel=1e-5)
     fr = np.asarray(hall_fractions(jnp.asarray(p), env, grid))
     assert fr.shape == (4,) and fr.sum() == pytest.approx(1.0, rel=1e-5)
     np.testing.assert_allclose(fr[1:], fr[1], rtol=0.05)    # the three halls are alike

@@ -28,7 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 WORKERS = [["hall_length", "ablation"], ["ant", "two_state", "num_halls"]]
 ARGS = {"hall_length": ["--groups", "K=1", "icm", "--epochs", "4"],
         "ablation": ["--groups", "K=4, no action entropy", "K=1", "--epochs", "4"],
-        "num_halls": ["--groups", "K=2", "--epochs", "4", "--hall-length", "7"], "two_state": ["--epochs", "5"], "ant": []}
+        "num_halls": ["--groups", "K=2", "--epochs", "4", "--hall-length", "7"],
+        "two_state": ["--epochs", "5"], "ant": []}
 
 # name -> (table header start, [(method, setting) rows expected at smoke scale])
 EXPECTED = {
@@ -52,7 +53,8 @@ def smoke_runs(tmp_path_factory):
     def run(names):
         done = {}
         for name in names:
-            p = subprocess.run([sys.executable, "-m", f"experiments.{name}", "--scale", "smoke", "--out", str(out),
+            p = subprocess.run([sys.executable, "-m", f"experiments.{name}", "--scale", "smoke", "--out",
+                                str(out),
                                 *ARGS[name]], cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
             done[name] = p
         return done

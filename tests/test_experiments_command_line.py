@@ -7,7 +7,8 @@ def test_at_picks_settings_in_the_scales_type_and_rejects_fractions_of_halls(tmp
     from experiments import command_line
 
     def args(*argv):
-        return command_line.parse_args("num_halls", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 20})
+        return command_line.parse_args("num_halls", "doc", [*argv, "--out", str(tmp_path)],
+                                       {"smoke": 2, "paper": 20})
 
     assert command_line.settings(args(), (3, 5, 8)) == (3, 5, 8)
     picked = command_line.settings(args("--at", "8", "4"), (3, 5, 8))
@@ -23,7 +24,8 @@ def test_groups_picks_groups_in_the_scripts_order_and_names_the_allowed_ones(tmp
     from experiments.hall_length import GROUPS
 
     def args(*argv):
-        return command_line.parse_args("hall_length", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 5})
+        return command_line.parse_args("hall_length", "doc", [*argv, "--out", str(tmp_path)],
+                                       {"smoke": 2, "paper": 5})
 
     assert list(command_line.select_groups(args(), GROUPS)) == list(GROUPS)
     assert list(command_line.select_groups(args("--groups", "icm", "count"), GROUPS)) == ["count", "icm"]
@@ -38,7 +40,8 @@ def test_set_overrides_the_base_config_and_names_a_bad_key(tmp_path, capsys):
     from smm_jax import default_config
 
     def args(*argv):
-        return command_line.parse_args("ablation", "doc", [*argv, "--out", str(tmp_path)], {"smoke": 2, "paper": 5})
+        return command_line.parse_args("ablation", "doc", [*argv, "--out", str(tmp_path)],
+                                       {"smoke": 2, "paper": 5})
 
     cfg = default_config("point_star", "smm")
     assert command_line.with_sets(args(), cfg) == cfg

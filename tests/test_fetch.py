@@ -32,7 +32,8 @@ def test_model_edits_leave_only_fingers_block_table_floor_colliding():
 
     m = fetch_model.fetch_spec().compile()
     colliding = {m.geom(i).name for i in range(m.ngeom) if m.geom_contype[i] or m.geom_conaffinity[i]}
-    assert colliding == {"robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link", "object0", "table0", "floor0"}
+    assert colliding == {"robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link", "object0", "table0",
+                         "floor0"}
     assert m.nmesh == 18 and m.nmocap == 1 and m.neq == 1 and m.opt.timestep == 0.002   # arm kept as shipped
     mjx.put_model(m)                                                # MJX takes it
     with pytest.raises(NotImplementedError):                        # ... and would not take the shipped one
@@ -88,14 +89,16 @@ def test_released_reward_terms(env):
 
 def test_off_table_region():
     on = np.array([[1.3, 0.73, 0.425], [1.01, 0.35, 0.421]])
-    off = np.array([[1.3, 0.73, 0.41], [0.99, 0.73, 0.43], [1.61, 0.73, 0.43], [1.3, 0.33, 0.43], [1.3, 1.13, 0.43]])
+    off = np.array([[1.3, 0.73, 0.41], [0.99, 0.73, 0.43], [1.61, 0.73, 0.43], [1.3, 0.33, 0.43],
+                    [1.3, 1.13, 0.43]])
     assert (np.asarray(F.Fetch.off_table(jnp.asarray(on))) == 0).all()
     assert (np.asarray(F.Fetch.off_table(jnp.asarray(off))) == 1).all()
 
 
 def test_goals_uniform_on_table_and_goal_fires_within_threshold(env):
     g = jax.vmap(env.sample_goal)(jax.random.split(jax.random.key(1), 2000))
-    assert (g[:, 0] >= 1.1).all() and (g[:, 0] <= 1.5).all() and (g[:, 1] >= 0.44).all() and (g[:, 1] <= 1.02).all()
+    assert ((g[:, 0] >= 1.1).all() and (g[:, 0] <= 1.5).all()
+            and (g[:, 1] >= 0.44).all() and (g[:, 1] <= 1.02).all())
     assert (g[:, 2] == F.TABLE_HEIGHT).all() and float(g[:, 0].std()) > 0.1
     genv = envs.make("fetch", task="goal")
     assert genv.num_goals == 1 and not genv.terminate and env.terminate

@@ -44,7 +44,8 @@ def test_gripper_pushes_the_block(sim):
     _, _, _, run = sim
     # back off in -x, lower to the block's height with the fingers closed, push along +x
     _, obs = run([[-1, 0, 0, 1]] * 3 + [[0, 0, -1, 1]] * 6 + [[1, 0, 0, 1]] * 10 + [[0, 0, 0, 1]] * 6)
-    assert obs[-1, 3] > 0.1                                  # moved > 10 cm (measured 0.178; default XLA flags 0.181)
+    # moved > 10 cm (measured 0.178; default XLA flags 0.181)
+    assert obs[-1, 3] > 0.1
     assert abs(obs[-1, 5] - BLOCK_REST_Z) < 0.01             # still resting flat on the table
 
 
@@ -60,7 +61,8 @@ def test_gripper_picks_the_block(sim):
 @pytest.mark.parametrize("kwargs, field", [
     ({"task": "reach"}, "task"), ({"goal": (0.1,)}, "goal"), ({"goal": "x"}, "goal"),
     ({"goal_eps": 0}, "goal_eps"), ({"episode_length": 0}, "episode_length"), ({"speed": -1}, "speed"),
-    ({"speed": 9.0}, "speed"), ({"block_noise": 0.5}, "block_noise"), ({"gripper_start": (0, 0, 2)}, "gripper_start"),
+    ({"speed": 9.0}, "speed"), ({"block_noise": 0.5}, "block_noise"),
+    ({"gripper_start": (0, 0, 2)}, "gripper_start"),
     ({"n_frames": 0}, "n_frames"), ({"iterations": 1.5}, "iterations"), ({"kv": -1}, "kv"),
     ({"friction": True}, "friction"), ({"colour": 1}, "colour")])
 def test_bad_options_are_rejected(kwargs, field):
@@ -145,7 +147,8 @@ def test_fig2c_finetuning_has_its_own_reward_scale_and_updates(capsys):
     from experiments import fetch_goals
     from smm_jax import override
 
-    cfg = override(fetch_goals.base_config(fetch_goals.SCALES["smoke"], 1, "fetch_table"), {"smm.reward_scale": 0.1})
+    cfg = override(fetch_goals.base_config(fetch_goals.SCALES["smoke"], 1, "fetch_table"),
+                   {"smm.reward_scale": 0.1})
     ft = fetch_goals.finetune_config(cfg, episodes=2)
     assert cfg.smm.reward_scale == 0.1 and ft.smm.reward_scale == fetch_goals.FINETUNE_REWARD_SCALE == 1.0
     assert ft.env.kwargs()["task"] == "goal" and ft.smm.state_entropy_coeff == 0.0

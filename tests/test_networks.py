@@ -94,7 +94,8 @@ def test_sample_action_log_prob_is_the_gaussians_with_the_tanh_jacobian():
     u = mean + np.exp(log_std) * np.float64(jax.random.normal(key, mean.shape))   # the same draw
     np.testing.assert_allclose(a, np.tanh(u), rtol=1e-5)
     gauss = -0.5 * ((u - mean) / np.exp(log_std)) ** 2 - log_std - 0.5 * np.log(2 * np.pi)
-    expect = (gauss - np.log(1 - np.tanh(u) ** 2)).sum(-1)      # in float64, the naive Jacobian is exact enough
+    # in float64, the naive Jacobian is exact enough
+    expect = (gauss - np.log(1 - np.tanh(u) ** 2)).sum(-1)
     np.testing.assert_allclose(logp, expect, rtol=1e-4, atol=1e-4)
 
 

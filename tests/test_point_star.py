@@ -228,7 +228,8 @@ def test_mjx_point_dense_jacobian_same_physics(mjx_point):
 def test_brax_sac_runs_on_point_star(monkeypatch):
     from brax.training.agents.sac import train as sac
 
-    def device_put_replicated(tree, devices):                     # not in the installed jax; brax's SAC calls it
+    # not in the installed jax; brax's SAC calls it
+    def device_put_replicated(tree, devices):
         return jax.device_put(jax.tree.map(lambda x: jnp.stack([x] * len(devices)), tree), devices[0])
     monkeypatch.setattr(jax, "device_put_replicated", device_put_replicated, raising=False)
 

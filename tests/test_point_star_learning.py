@@ -50,10 +50,11 @@ def test_posterior_moves_mass_to_successful_skills():
 
 @pytest.mark.slow
 def test_adaptation_reaches_a_goal_smm_covered_and_posterior_concentrates(point_star_runs):
-    """The released code's test-time protocol: p(z) moves to the skills that reached the goal, and
-    the trained policy acts on that p(z) with no gradient updates; it enters the goal within the
-    first few episodes for every key (on the seed and goal whose skills' coverage differs most). (With SAC updates on the sparse goal reward at alpha 1, 3 of
-    these 8 keys found it within 10 episodes: the updates first wash the skill out.)"""
+    """The released code's test-time protocol: p(z) moves to the skills that reached the goal, and the trained
+    policy acts on that p(z) with no gradient updates; it enters the goal within the first few episodes for
+    every key (on the seed and goal whose skills' coverage differs most). (With SAC updates on the sparse goal
+    reward at alpha 1, 3 of these 8 keys found it within 10 episodes: the updates first wash the skill out.)
+    """
     cfg = override(default_config("point_star", "smm"), POINT_STAR_SHORT)
     K, E = cfg.smm.num_skills, 8
     ev = jax.jit(make_evaluate(cfg, envs.make("point_star"), episodes=E))

@@ -17,7 +17,8 @@ def test_star_goals_and_bounds(n):
     s = Star(num_halls=n)
     g = s.goals
     np.testing.assert_allclose(np.linalg.norm(g, axis=1), 11.5, atol=1e-9)
-    np.testing.assert_allclose(np.arctan2(g[:, 1], g[:, 0]) % (2 * np.pi), 2 * np.pi * np.arange(n) / n, atol=1e-9)
+    np.testing.assert_allclose(np.arctan2(g[:, 1], g[:, 0]) % (2 * np.pi), 2 * np.pi * np.arange(n) / n,
+                               atol=1e-9)
     assert len(s.walls()) == 4 * n
     xmin, xmax, ymin, ymax = s.bounds
     assert xmax == pytest.approx(12.0) and xmin < 0 and ymin < 0 < ymax
@@ -71,7 +72,8 @@ def test_star_released_layout(n):
     np.testing.assert_allclose(np.linalg.norm(s.goals, axis=1), 11.5, atol=1e-9)
     u = s.axes
     v = np.stack([-u[:, 1], u[:, 0]], 1)
-    xy = jnp.asarray(np.stack([11.45 * u[0], 11.55 * u[0], 2.05 * u[0] + 0.45 * v[0], 3.0 * u[0] + 0.6 * v[0]]))
+    xy = jnp.asarray(np.stack([11.45 * u[0], 11.55 * u[0], 2.05 * u[0] + 0.45 * v[0],
+                               3.0 * u[0] + 0.6 * v[0]]))
     np.testing.assert_array_equal(np.asarray(s.free(xy)), [True, False, True, False])
     assert int(s.goal_index(jnp.asarray(11.05 * u[1]))) == 1 and int(s.goal_index(jnp.asarray(10.95 * u[1]))) == -1
     with pytest.raises(envs.EnvError, match="'layout' must be 'released' or 'inscribed'"):

@@ -44,7 +44,8 @@ def test_defaults_are_the_protocol(name):
     assert t.warmup_actions == "policy" and not t.bootstrap_time_limit
     assert s.variant == "v1" and not s.learn_alpha and s.init_alpha == 1.0 and s.action_entropy
     assert (s.tau, s.learning_rate, s.discount, s.policy_reg) == (0.005, 3e-4, 0.99, 1e-3)
-    assert (c.state_entropy_coeff, c.latent_conditional_entropy_coeff, c.latent_entropy_coeff, c.rl_coeff) == (1.0,) * 4
+    assert (c.state_entropy_coeff, c.latent_conditional_entropy_coeff, c.latent_entropy_coeff,
+            c.rl_coeff) == (1.0,) * 4
     assert c.reward_state == "s" and not c.released_code_sign
     scale = {"point_star": 10.0, "ant_star": 25.0}
     if name in scale:
@@ -233,12 +234,14 @@ def test_evaluation_episodes_leave_the_run_unchanged():
     cfg = override(default_config("point_star"), small)
     plain = jax.jit(make_train(cfg, env))(jax.random.key(0))[1]
     for actions in ("sample", "mean"):
-        m = jax.jit(make_train(override(cfg, {"train.eval_episodes": 6, "train.eval_actions": actions}), env))(
+        m = jax.jit(make_train(override(cfg, {"train.eval_episodes": 6, "train.eval_actions": actions}),
+                               env))(
             jax.random.key(0))[1]
         for k, v in plain.items():
             np.testing.assert_array_equal(np.asarray(v), np.asarray(m[k]), err_msg=k)
         hits = np.asarray(m["eval_goal_hits"])
-        assert hits.shape == (2, 3) and np.all((hits >= 0) & (hits <= 1)) and np.all(np.isfinite(m["eval_return"]))
+        assert (hits.shape == (2, 3) and np.all((hits >= 0) & (hits <= 1))
+                and np.all(np.isfinite(m["eval_return"])))
         assert np.all(np.isclose(hits * 6, np.round(hits * 6)))          # a share of 6 episodes
 
 
@@ -249,7 +252,8 @@ class NoisyStart:
     def reset(self, rng):
         from brax.envs.base import State
         zero = jax.numpy.zeros(())
-        return State(pipeline_state=None, obs=jax.random.uniform(rng, (2,)), reward=zero, done=zero, metrics={})
+        return State(pipeline_state=None, obs=jax.random.uniform(rng, (2,)), reward=zero, done=zero,
+                     metrics={})
 
     def step(self, state, action):
         return state
@@ -261,7 +265,8 @@ def test_each_episode_starts_from_a_new_reset_draw_or_the_first(reset):
     draw; "first" (brax's AutoResetWrapper): from that env's first reset state."""
     cfg = override(default_config("point_star"), {
         "density.kind": "vae", "sac.hidden": (4,), "smm.disc_hidden": (4,), "smm.num_skills": 2,
-        "train.num_envs": 2, "train.total_env_steps": 40, "train.steps_per_epoch": 20, "train.learning_starts": 10,
+        "train.num_envs": 2, "train.total_env_steps": 40, "train.steps_per_epoch": 20,
+        "train.learning_starts": 10,
         "train.batch_size": 4, "train.updates_per_env_step": 0.0, "train.reset": reset})
     assert default_config("point_star").train.reset == "fresh"
     ts, _ = jax.jit(make_train(cfg, NoisyStart()))(jax.random.key(0))
@@ -279,8 +284,11 @@ def test_fresh_resets_leave_a_box2d_point_run_unchanged():
     env = envs.make("point_star")
     runs = [jax.jit(make_train(override(default_config("point_star"), {
         "train.total_env_steps": 1000, "train.steps_per_epoch": 500, "train.learning_starts": 500,
-        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25, "sac.hidden": (16, 16),
-        "smm.disc_hidden": (16, 16), "train.reset": reset}), env))(jax.random.key(0)) for reset in ("fresh", "first")]
+        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
+        "sac.hidden": (16, 16),
+        "smm.disc_hidden": (16, 16), "train.reset": reset}),
+                               env))(jax.random.key(0)) for reset in ("fresh", "first")]
     for k, v in runs[0][1].items():
         np.testing.assert_array_equal(np.asarray(v), np.asarray(runs[1][1][k]), err_msg=k)
-    np.testing.assert_array_equal(np.asarray(runs[0][0].buffer.data["s2"]), np.asarray(runs[1][0].buffer.data["s2"]))
+    np.testing.assert_array_equal(np.asarray(runs[0][0].buffer.data["s2"]),
+                                  np.asarray(runs[1][0].buffer.data["s2"]))

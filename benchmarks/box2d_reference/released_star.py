@@ -195,7 +195,8 @@ def main():
                        rest_axis_dist=float(P[-1, 0]), rest_axis_vel=float(V[-1, 0]),
                        axis_positions_first40=r(P[1:41, 0]), axis_velocities_first40=r(V[1:41, 0]),
                        max_wall_penetration=float(RADIUS - min(w.wall_clearance(p) for p in P)))
-    print(f"push (1,0) L=10: first goal step {first}; max x {P[:, 0].max():.6f} (cap face 11.5, minus r = 11.4); "
+    print(f"push (1,0) L=10: first goal step {first}; max x {P[:, 0].max():.6f} (cap face 11.5, minus r = "
+          "11.4); "
           f"final pos {r(P[-1])} vel {r(V[-1])}")
     print("  first 15 positions x:", np.round(P[1:16, 0], 4).tolist())
     print("  first 15 velocities x:", np.round(V[1:16, 0], 3).tolist())
@@ -262,7 +263,8 @@ def main():
                      wall_face_y=0.5)
     print("wall: push (0,1) x10 then (1,1) x10 from (5,0):")
     for k in range(21):
-        print(f"  t={k:>2} a={str(wall_actions[k - 1].tolist()) if k else '-':<10} pos ({WP[k, 0]:.6f}, {WP[k, 1]:.6f})"
+        print(f"  t={k:>2} a={str(wall_actions[k - 1].tolist()) if k else '-':<10} pos ({WP[k, 0]:.6f}, "
+              f"{WP[k, 1]:.6f})"
               f"  vel ({WV[k, 0]:.4f}, {WV[k, 1]:.4f})")
 
     # 7. reference trajectories: 16 episodes, seed 1, L=10, n=3

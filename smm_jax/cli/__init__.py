@@ -9,10 +9,11 @@
     smm-jax keys [--env NAME] [--method M] [--markdown]
 
 The commands live in ``train`` (a run: config, loop, checkpoints, pictures) and ``inspect`` (eval,
-plot, envs, keys: reading run directories, envs and the config's declarations); this module holds the parser and the error
-handling they share. A user mistake (unknown env or config key, bad value, unreadable config file, a run directory that
-cannot be used) is one line ``smm-jax: error: ...`` on stderr and exit code 2, and leaves files on
-disk as they were. A non-finite loss stops training after that epoch with exit code 3.
+plot, envs, keys: reading run directories, envs and the config's declarations); this module holds
+the parser and the error handling they share. A user mistake (unknown env or config key, bad value,
+unreadable config file, a run directory that cannot be used) is one line ``smm-jax: error: ...`` on
+stderr and exit code 2, and leaves files on disk as they were. A non-finite loss stops training
+after that epoch with exit code 3.
 """
 from __future__ import annotations
 
@@ -75,7 +76,8 @@ def _setup_compile_cache():
     if where == "0" or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return
     if where is None:
-        where = os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "smm-jax", "xla")
+        where = os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "smm-jax",
+                             "xla")
     try:
         os.makedirs(where, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", where)
@@ -92,25 +94,32 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
 
     t = sub.add_parser("train", help="train a run (or --resume one)",
-                       description="Train SMM (or SAC) and write a run directory: config.json, metrics.jsonl, "
+                       description="Train SMM (or SAC) and write a run directory: config.json, "
+                                   "metrics.jsonl, "
                                    "TensorBoard events (tb/), checkpoints/, heatmap.png, curves.png.")
     t.add_argument("--env", help="environment (default point_star; `smm-jax envs` lists them)")
-    t.add_argument("--method", choices=METHODS, help="smm (default), sac, or a baseline: count, pseudocount, icm")
-    t.add_argument("--config", metavar="FILE", help="config file (.toml, .yaml, .json): dotted keys or sections")
+    t.add_argument("--method", choices=METHODS, help="smm (default), sac, or a baseline: count, pseudocount, "
+                                                     "icm")
+    t.add_argument("--config", metavar="FILE", help="config file (.toml, .yaml, .json): dotted keys or "
+                                                    "sections")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
-                   help="override a config key, e.g. --set smm.num_skills=8 (repeatable; `smm-jax keys` lists "
+                   help="override a config key, e.g. --set smm.num_skills=8 (repeatable; `smm-jax keys` "
+                        "lists "
                         "the keys with their defaults, allowed values and help)")
     seeds = t.add_mutually_exclusive_group()
-    seeds.add_argument("--seeds", type=int, metavar="N", help="N seeds (train.seed, +1, ...) as one vmapped program")
+    seeds.add_argument("--seeds", type=int, metavar="N", help="N seeds (train.seed, +1, ...) as one vmapped "
+                                                              "program")
     seeds.add_argument("--seed", type=int, metavar="S", help="the seed (train.seed)")
     t.add_argument("--devices", metavar="all|N", help="shard the seeds over all (or N) local devices "
                    "(--seeds must be a multiple); default: one device")
-    t.add_argument("--steps", type=int, metavar="N", help="total env steps (train.total_env_steps; point_star "
+    t.add_argument("--steps", type=int, metavar="N", help="total env steps (train.total_env_steps; "
+                                                          "point_star "
                    f"defaults to {QUICK_STEPS['point_star']:,} here)")
     t.add_argument("--out", metavar="DIR", help="run directory (default runs/<env>-<method>-<time>)")
     t.add_argument("--overwrite", action="store_true", help="replace an existing run directory at --out")
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest good checkpoint")
-    t.add_argument("--checkpoint-every", type=int, default=10, metavar="K", help="checkpoint every K epochs (10)")
+    t.add_argument("--checkpoint-every", type=int, default=10, metavar="K",
+                   help="checkpoint every K epochs (10)")
     t.add_argument("--keep", type=int, default=3, metavar="K", help="checkpoints kept (3)")
     t.add_argument("--quiet", action="store_true", help="no live bar: a line every few epochs")
     t.add_argument("--no-plot", action="store_true", help="skip heatmap.png / curves.png at the end")
@@ -128,17 +137,20 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="learning curves and visitation heatmaps of runs")
     pl.add_argument("runs", nargs="+", metavar="RUN_DIR")
     pl.add_argument("--format", choices=("png", "svg", "pdf"), default="png")
-    pl.add_argument("--out", metavar="FILE", help="comparison curves of several runs (default curves-compare.FMT)")
+    pl.add_argument("--out", metavar="FILE", help="comparison curves of several runs (default "
+                                                  "curves-compare.FMT)")
     pl.set_defaults(func=cmd_plot)
 
     v = sub.add_parser("envs", help="list environments and options, or draw one")
     v.add_argument("--render", metavar="NAME", help="draw env NAME's maze (star envs)")
     v.add_argument("--out", metavar="FILE", help="picture file for --render (default NAME.png)")
-    v.add_argument("--set", action="append", metavar="OPTION=VALUE", default=[], help="env option for --render")
+    v.add_argument("--set", action="append", metavar="OPTION=VALUE", default=[],
+                   help="env option for --render")
     v.set_defaults(func=cmd_envs)
 
     k = sub.add_parser("keys", help="list the config keys: default, allowed values, help",
-                       description="Every config key that --set and --config take, from the fields' declarations "
+                       description="Every config key that --set and --config take, from the fields' "
+                                   "declarations "
                                    "(smm_jax/schema.py): its default, the values it allows and what it does.")
     k.add_argument("--env", help="show this env's defaults and its options (env.OPTION keys)")
     k.add_argument("--method", choices=METHODS, help="show this method's defaults")

@@ -99,7 +99,8 @@ def cmd_plot(args) -> int:
             title=f"{cfg.env.name} / {cfg.method}: visits per skill at {path.name} (log 1+count)"))
     if len(opened) > 1:
         out = Path(args.out or f"curves-compare.{fmt}")
-        written.append(plots.plot_curves([(r.path.name, read_metrics(r.metrics_file)) for r, *_ in opened], out))
+        written.append(plots.plot_curves([(r.path.name, read_metrics(r.metrics_file)) for r, *_ in opened],
+                                         out))
     for w in written:
         print(w)
     return 0
@@ -115,7 +116,8 @@ def cmd_envs(args) -> int:
     if not args.render:
         for name in envs.names() + [None] + envs.brax_names():
             if name is None:
-                print("\nbrax's envs, as brax:NAME. They declare no density axes or bounds: SMM's histogram q "
+                print("\nbrax's envs, as brax:NAME. They declare no density axes or bounds: SMM's histogram "
+                      "q "
                       "needs --set 'density.axes=[...]' --set 'density.bounds=[[lo,hi],...]'")
                 continue
             opts, notes = envs.options(name), envs.option_notes(name)
@@ -133,7 +135,8 @@ def cmd_envs(args) -> int:
 
         cfg = default_config(args.render)
         cfg = override(cfg.replace(env=EnvConfig(name=args.render)),
-                       {k if k.startswith("env.") else f"env.{k}": v for k, v in sets.items()}, validate_now=False)
+                       {k if k.startswith("env.") else f"env.{k}": v for k, v in sets.items()},
+                       validate_now=False)
         kwargs = cfg.env.kwargs()
     with contextlib.redirect_stdout(io.StringIO()):
         env = envs.make(args.render, **kwargs)

@@ -108,7 +108,8 @@ def cmd_train(args, hooks=None) -> int:
     else:
         run.create(args.overwrite)
         run.write_config(to_dict(cfg))
-        run.write_run_info({"seeds": seeds, "env": cfg.env.name, "method": cfg.method, "num_epochs": num_epochs,
+        run.write_run_info({"seeds": seeds, "env": cfg.env.name, "method": cfg.method,
+                            "num_epochs": num_epochs,
                             "steps_per_epoch": cfg.train.steps_per_epoch, "status": "running",
                             "created": _now(), "command": ["smm-jax"] + list(args.argv)})
         say(f"run directory: {run}")
@@ -179,7 +180,8 @@ def cmd_train(args, hooks=None) -> int:
             say("pictures: " + ", ".join(str(p) for p in pictures))
             print(pictures[0])
         except Exception as e:  # a failed plot must not fail a finished run
-            say(f"smm-jax: warning: plotting failed ({type(e).__name__}: {e}); metrics are in {run.metrics_file}")
+            say(f"smm-jax: warning: plotting failed ({type(e).__name__}: {e}); metrics are in "
+                f"{run.metrics_file}")
     return code
 
 

@@ -112,7 +112,8 @@ def plot_curves(runs: list[tuple[str, list[dict]]], path) -> str:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)
                         mean, lo, hi = np.nanmean(ys, 0), np.nanmin(ys, 0), np.nanmax(ys, 0)
-                ax.plot(xs, mean, color=c, lw=1.5, label=f"{name} (n={len(per_seed)})" if len(per_seed) > 1 else name)
+                ax.plot(xs, mean, color=c, lw=1.5,
+                        label=f"{name} (n={len(per_seed)})" if len(per_seed) > 1 else name)
                 if len(per_seed) > 1:
                     ax.fill_between(xs, lo, hi, color=c, alpha=0.2, lw=0)
         ax.set_title(title, fontsize=10)
@@ -197,7 +198,8 @@ def plot_trajectories(trajectories: dict[str, np.ndarray], path, grid=None, star
             ax.plot(xy[e, :, 0], xy[e, :, 1], lw=0.8, color=cmap(e / max(1, max_episodes - 1)), alpha=0.8)
             last = np.flatnonzero(np.isfinite(xy[e, :, 0]))     # NaN after an episode's termination
             if last.size:
-                ax.plot(xy[e, last[-1], 0], xy[e, last[-1], 1], "o", ms=2.5, color=cmap(e / max(1, max_episodes - 1)))
+                ax.plot(xy[e, last[-1], 0], xy[e, last[-1], 1], "o", ms=2.5,
+                        color=cmap(e / max(1, max_episodes - 1)))
         if star is None and grid is not None:
             (x0, x1), (y0, y1) = (grid.extent + ((0.0, 1.0),))[:2]
             ax.set_xlim(x0, x1)

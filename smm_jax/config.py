@@ -194,7 +194,8 @@ def _shown(v) -> str:
 
 
 def markdown() -> str:
-    """docs/config.md: every key with its default, what it allows and its help (``smm-jax keys --markdown``)."""
+    """docs/config.md: every key with its default, what it allows and its help
+    (``smm-jax keys --markdown``)."""
     lines = ["# Config keys", "",
              "Every key of the config, as `--set KEY=VALUE` and config files take it. Generated from the",
              "fields' declarations (`smm_jax/schema.py`) by `smm-jax keys --markdown > docs/config.md`;",

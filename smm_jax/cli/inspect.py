@@ -38,7 +38,8 @@ def _restore_raw(run, say):
             why = checkpoint._one_line(e)
             tried.append(f"{path.name}: {why}")
             say(f"checkpoint {path} cannot be read ({why}); trying the previous one")
-    raise checkpoint.CheckpointError(f"no readable checkpoint in {run.checkpoints} (tried {'; '.join(tried)})")
+    raise checkpoint.CheckpointError(f"no readable checkpoint in {run.checkpoints} "
+                                     f"(tried {'; '.join(tried)})")
 
 
 def cmd_eval(args) -> int:

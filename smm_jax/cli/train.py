@@ -28,7 +28,8 @@ def build_config(args):
     cfg = default_config(env, method)
     cfg = override(cfg, file_values, validate_now=False)
     cfg = override(cfg, sets, validate_now=False)
-    budget_given = args.steps is not None or "train.total_env_steps" in file_values or "train.total_env_steps" in sets
+    budget_given = (args.steps is not None or "train.total_env_steps" in file_values
+                    or "train.total_env_steps" in sets)
     if args.steps is not None:
         cfg = override(cfg, {"train.total_env_steps": args.steps}, validate_now=False)
     elif not budget_given and env in QUICK_STEPS:

@@ -34,8 +34,9 @@ def make_density(cfg, spec, num_skills: int) -> Density:
     q = cfg.density
     if q.kind == "vae":
         scale = spec.grid if spec.grid is not None and spec.grid.axes == tuple(spec.axes) else None
-        v_init, v_update, v_log_prob, v_noise = vae.make(spec.axes, scale, num_skills, q.vae_hidden, q.vae_code,
-                                                         q.vae_beta, q.vae_learning_rate, q.vae_layers, q.vae_z)
+        v_init, v_update, v_log_prob, v_noise = vae.make(
+            spec.axes, scale, num_skills, q.vae_hidden, q.vae_code,
+            q.vae_beta, q.vae_learning_rate, q.vae_layers, q.vae_z)
 
         def noise(key, updates, batch):
             # materialised once: else XLA copies the normal's erfinv into each reader of eps

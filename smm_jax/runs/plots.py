@@ -169,8 +169,8 @@ def plot_heatmaps(visits: np.ndarray, grid, path, star=None, title: str = "", se
             ax = axes[r, c]
             _draw_grid_image(ax, counts, grid, star)
             total = counts.sum()
-            ax.set_title(f"seed {seeds[r]}, {name}\n{int(total)} visits" if S > 1 else f"{name}\n{int(total)} visits",
-                         fontsize=9)
+            head = f"seed {seeds[r]}, {name}" if S > 1 else name
+            ax.set_title(f"{head}\n{int(total)} visits", fontsize=9)
             ax.tick_params(labelsize=7)
     if title:
         fig.suptitle(title, fontsize=11)

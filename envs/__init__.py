@@ -31,8 +31,8 @@ import warnings
 # MJX's JAX backend, which we use, does not need it, so keep it out of the CLI's output.
 with contextlib.redirect_stdout(io.StringIO()):
     import mujoco.mjx  # noqa: F401
-from brax import envs as _brax_envs  # noqa: E402
-from brax.envs.base import Wrapper  # noqa: E402
+from brax import envs as _brax_envs
+from brax.envs.base import Wrapper
 
 # name -> (module, class). Modules are imported when the env is first built.
 _REGISTRY: dict[str, tuple[str, str]] = {
@@ -70,7 +70,8 @@ def _unknown(name: str) -> EnvError:
             or difflib.get_close_matches(BRAX + name.removeprefix(BRAX), brax_names(), n=1))
     hint = f" (did you mean {' or '.join(map(repr, near))}?)" if near else ""
     brax = ", ".join(n.removeprefix(BRAX) for n in brax_names())
-    return EnvError(f"unknown env {name!r}{hint}; known envs: {', '.join(names())}; brax's as brax:NAME: {brax}")
+    return EnvError(f"unknown env {name!r}{hint}; known envs: {', '.join(names())}; brax's as brax:NAME: "
+                    f"{brax}")
 
 
 def env_class(name: str) -> type:

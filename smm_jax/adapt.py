@@ -51,7 +51,8 @@ def make_goal_search(cfg: config_lib.Config, env, episodes: int, coeff: float = 
     def search(trained, key):
         policy = trained.sac.policy
         H = 0 if trained.history is None else jax.tree.leaves(trained.history)[0].shape[0]
-        params = jax.tree.map(lambda p: p[None], policy) if H == 0 else history_lib.stacked(trained.history, policy)
+        params = jax.tree.map(lambda p: p[None],
+                              policy) if H == 0 else history_lib.stacked(trained.history, policy)
         filled = jnp.minimum(trained.history_count, min(H, num_policies - 1))   # snapshots to draw from
         newest = (trained.history_count - 1) % max(H, 1)
 
@@ -91,7 +92,7 @@ def finetune_overrides(cfg: config_lib.Config, episodes: int, num_envs: int, epi
 def finetune_config(cfg: config_lib.Config, goal: int, episodes: int, num_envs: int = 1,
                     episode_length: int | None = None) -> config_lib.Config:
     """cfg for fine-tuning on goal ``goal`` alone: p*(s) puts all mass on that goal."""
-    import envs  # noqa: PLC0415
+    import envs
 
     env = envs.make(cfg.env.name, **cfg.env.kwargs())
     if not 0 <= goal < env.num_goals:

@@ -163,7 +163,8 @@ def _is_leaf(cfg: Config, key: str) -> bool:
     return False
 
 
-def rows(cfg: Config | None = None, env_options: Mapping | None = None) -> list[tuple[str, str, str, bool, str]]:
+def rows(cfg: Config | None = None,
+         env_options: Mapping | None = None) -> list[tuple[str, str, str, bool, str]]:
     """(key, default, allowed, leaf, help) per key, from the fields' declarations; defaults from
     ``cfg`` when given (default: the declarations'), one ``env.OPTION`` row per ``env_options``
     (default: one row that stands for them all)."""
@@ -193,7 +194,8 @@ def _shown(v) -> str:
 
 
 def markdown() -> str:
-    """docs/config.md: every key with its default, what it allows and its help (``smm-jax keys --markdown``)."""
+    """docs/config.md: every key with its default, what it allows and its help
+    (``smm-jax keys --markdown``)."""
     lines = ["# Config keys", "",
              "Every key of the config, as `--set KEY=VALUE` and config files take it. Generated from the",
              "fields' declarations (`smm_jax/schema.py`) by `smm-jax keys --markdown > docs/config.md`;",
@@ -204,5 +206,6 @@ def markdown() -> str:
              "| key | default | allowed | sweep | help |", "|---|---|---|---|---|"]
     for key, default, allow, leaf, help_ in rows():
         cell = f"`{default}`" if default != "" else ""
-        lines.append(f"| `{key}` | {cell} | {allow} | {'yes' if leaf else ''} | {help_.replace('|', chr(92) + '|')} |")
+        lines.append(f"| `{key}` | {cell} | {allow} | {'yes' if leaf else ''} | "
+                     f"{help_.replace('|', chr(92) + '|')} |")
     return "\n".join(lines) + "\n"

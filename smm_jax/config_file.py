@@ -28,7 +28,8 @@ def load_config_file(path) -> dict:
     suffix = p.suffix.lower()
     kinds = {".toml": "TOML", ".yaml": "YAML", ".yml": "YAML", ".json": "JSON"}
     if suffix not in kinds:
-        raise ConfigError(f"--config {p}: unknown format {suffix or '(no suffix)'!r}; use .toml, .yaml or .json")
+        raise ConfigError(f"--config {p}: unknown format {suffix or '(no suffix)'!r}; use .toml, .yaml or "
+                          ".json")
     try:
         raw = p.read_bytes()
     except OSError as e:
@@ -37,18 +38,18 @@ def load_config_file(path) -> dict:
     try:
         text = raw.decode("utf-8")
         if kind == "TOML":
-            import tomllib  # noqa: PLC0415
+            import tomllib
 
             data = tomllib.loads(text)
         elif kind == "YAML":
-            import yaml  # noqa: PLC0415
+            import yaml
 
             data = yaml.safe_load(text)
         else:
             data = json.loads(text)
     except UnicodeDecodeError:
         raise ConfigError(f"--config {p}: not UTF-8 text") from None
-    except Exception as e:  # noqa: BLE001 (each loader has its own error type)
+    except Exception as e:  # each loader has its own error type
         msg = " ".join(str(e).split())
         raise ConfigError(f"--config {p}: malformed {kind}: {msg[:200]}") from None
     if data is None:

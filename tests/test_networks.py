@@ -59,7 +59,7 @@ def test_rlkit_init_of_the_q_heads_each_head_its_own_draw():
     x = (jnp.zeros((1, 3)), jnp.zeros((1, 2)), jnp.zeros((1, 1)))
     p = QEnsemble(HIDDEN, 2, "rlkit").init(jax.random.key(2), *x)["params"]["VmapMLP_0"]
     for head in range(2):
-        _check_rlkit([jax.tree.map(lambda a: a[head], d) for d in _dense(p)], CRITIC_LAST)   # noqa: B023
+        _check_rlkit([jax.tree.map(lambda a: a[head], d) for d in _dense(p)], CRITIC_LAST)
     assert not np.allclose(p["Dense_0"]["kernel"][0], p["Dense_0"]["kernel"][1])
 
 
@@ -94,10 +94,11 @@ def test_sample_action_log_prob_is_the_gaussians_with_the_tanh_jacobian():
     u = mean + np.exp(log_std) * np.float64(jax.random.normal(key, mean.shape))   # the same draw
     np.testing.assert_allclose(a, np.tanh(u), rtol=1e-5)
     gauss = -0.5 * ((u - mean) / np.exp(log_std)) ** 2 - log_std - 0.5 * np.log(2 * np.pi)
-    expect = (gauss - np.log(1 - np.tanh(u) ** 2)).sum(-1)      # in float64, the naive Jacobian is exact enough
+    # in float64, the naive Jacobian is exact enough
+    expect = (gauss - np.log(1 - np.tanh(u) ** 2)).sum(-1)
     np.testing.assert_allclose(logp, expect, rtol=1e-4, atol=1e-4)
 
 
 def test_the_scheme_reaches_the_layers():
-    init = lambda s: MLP(HIDDEN, 1, s).init(jax.random.key(0), jnp.zeros((1, IN)))["params"]  # noqa: E731
+    init = lambda s: MLP(HIDDEN, 1, s).init(jax.random.key(0), jnp.zeros((1, IN)))["params"]
     assert not np.allclose(init("rlkit")["Dense_0"]["bias"], init("flax")["Dense_0"]["bias"])

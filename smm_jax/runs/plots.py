@@ -25,10 +25,10 @@ CURVES = [  # (title, [metric keys], y label)
 
 def pyplot():
     """matplotlib.pyplot on the Agg backend (no display needed); imported on first use."""
-    import matplotlib  # noqa: PLC0415
+    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     return plt
 
@@ -39,7 +39,7 @@ def save_figure(fig, path) -> str:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     try:
-        from smm_jax.runs.rundir import _umask  # noqa: PLC0415
+        from smm_jax.runs.rundir import _umask
 
         os.chmod(tmp, 0o666 & ~_umask())
         fig.savefig(tmp, dpi=120, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
@@ -107,12 +107,13 @@ def plot_curves(runs: list[tuple[str, list[dict]]], path) -> str:
                 i += 1
                 name = k if len(runs) == 1 else (f"{label}" if len(keys) == 1 else f"{label}: {k}")
                 with np.errstate(all="ignore"):
-                    import warnings  # noqa: PLC0415
+                    import warnings
 
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", RuntimeWarning)
                         mean, lo, hi = np.nanmean(ys, 0), np.nanmin(ys, 0), np.nanmax(ys, 0)
-                ax.plot(xs, mean, color=c, lw=1.5, label=f"{name} (n={len(per_seed)})" if len(per_seed) > 1 else name)
+                ax.plot(xs, mean, color=c, lw=1.5,
+                        label=f"{name} (n={len(per_seed)})" if len(per_seed) > 1 else name)
                 if len(per_seed) > 1:
                     ax.fill_between(xs, lo, hi, color=c, alpha=0.2, lw=0)
         ax.set_title(title, fontsize=10)
@@ -168,8 +169,8 @@ def plot_heatmaps(visits: np.ndarray, grid, path, star=None, title: str = "", se
             ax = axes[r, c]
             _draw_grid_image(ax, counts, grid, star)
             total = counts.sum()
-            ax.set_title(f"seed {seeds[r]}, {name}\n{int(total)} visits" if S > 1 else f"{name}\n{int(total)} visits",
-                         fontsize=9)
+            head = f"seed {seeds[r]}, {name}" if S > 1 else name
+            ax.set_title(f"{head}\n{int(total)} visits", fontsize=9)
             ax.tick_params(labelsize=7)
     if title:
         fig.suptitle(title, fontsize=11)
@@ -197,7 +198,8 @@ def plot_trajectories(trajectories: dict[str, np.ndarray], path, grid=None, star
             ax.plot(xy[e, :, 0], xy[e, :, 1], lw=0.8, color=cmap(e / max(1, max_episodes - 1)), alpha=0.8)
             last = np.flatnonzero(np.isfinite(xy[e, :, 0]))     # NaN after an episode's termination
             if last.size:
-                ax.plot(xy[e, last[-1], 0], xy[e, last[-1], 1], "o", ms=2.5, color=cmap(e / max(1, max_episodes - 1)))
+                ax.plot(xy[e, last[-1], 0], xy[e, last[-1], 1], "o", ms=2.5,
+                        color=cmap(e / max(1, max_episodes - 1)))
         if star is None and grid is not None:
             (x0, x1), (y0, y1) = (grid.extent + ((0.0, 1.0),))[:2]
             ax.set_xlim(x0, x1)

@@ -11,21 +11,16 @@ An *epoch* is a ``lax.scan`` over steps; the run is a ``lax.scan`` over epochs. 
 uniform random actions) and nothing is learned; this warm-up is part of the first epoch(s), so one
 scan body (and one compilation of the env step) serves the whole run.
 
-``train`` also carries ``train.init(key)``, ``train.epoch(state)`` and ``train.num_epochs``, so a
-caller can run epoch by epoch (progress, checkpoints) with one compiled ``epoch``; the scan and
-that loop give the same numbers. ``jax.vmap(train)(keys)`` runs seeds as one program (epoch by
-epoch: ``jax.vmap(train.init)`` and ``vmap_epoch(train.epoch)``); ``jax.vmap(lambda c, k:
-make_train(c, env)(k))(config.stack(cfg, ...), keys)`` sweeps hyperparameters too.
+``train.init(key)``, ``train.epoch(state)`` and ``train.num_epochs`` run it epoch by epoch
+(progress, checkpoints) with one compiled ``epoch``, to the same numbers. ``jax.vmap(train)(keys)``
+runs seeds as one program (epoch by epoch: ``vmap_epoch(train.epoch)``); ``jax.vmap`` over
+``config.stack(cfg, ...)`` sweeps hyperparameters too. With ``train.eval_episodes`` E > 0 each
+epoch ends with E evaluation episodes of the mixture (``eval_return``, ``eval_goal_hits``), as the
+released code's evaluation paths, from a key of their own, so the run does not change.
 
-With ``train.eval_episodes`` E > 0 each epoch ends with E evaluation episodes of the mixture
-(z ~ p(z); ``eval_return``, and ``eval_goal_hits``: the share of them that enter each goal), as the
-released code's evaluation paths; they draw from a key of their own, so the run does not change.
-
-The pieces live in their own modules: the env's needs (``env_spec``), q (``density``), d
-(``discriminator``), the reward (``rewards``), the baselines' bonuses (``bonus``), SAC (``sac``),
-the policy snapshots (``history``), the replay (``replay``) and the batching helpers
-(``batching``). They are traced under ``smm.*`` named scopes (``smm.env_step``, ``smm.update``,
-``smm.d``, ``smm.sac``, ``smm.adam``, ...), so a profile can say which piece each kernel is.
+Each piece has its own module (``env_spec``, ``density``, ``discriminator``, ``rewards``, ``bonus``,
+``sac``, ``history``, ``replay``, ``batching``), traced under ``smm.*`` named scopes
+(``smm.env_step``, ``smm.update``, ``smm.sac``, ...), so a profile can say which piece a kernel is.
 """
 from __future__ import annotations
 

@@ -73,7 +73,6 @@ RESET_STREAM = 2   # fold_in(rng, RESET_STREAM): the keys of the fresh resets (1
 def make_env(cfg: config_lib.Config):
     """The env ``cfg.env`` names, built with its options."""
     import envs
-
     return envs.make(cfg.env.name, **cfg.env.kwargs())
 
 
@@ -102,8 +101,7 @@ def make_train(cfg: config_lib.Config, env=None):
     N, K, U, B, H = t.num_envs, c.num_skills, t.updates_per_vector_step, t.batch_size, c.history_size
     spec = spec_of(cfg, env)
     obs_size, act_size, num_goals, grid = spec.observation_size, env.action_size, spec.num_goals, spec.grid
-    log_pz = -jnp.log(float(K))
-    E = t.eval_episodes
+    log_pz, E = -jnp.log(float(K)), t.eval_episodes
     rollout = make_rollout(cfg, env, actions=t.eval_actions, spec=spec) if E > 0 else None
     wrapped = EpisodeWrapper(env, spec.episode_length, 1)
     v_reset, v_step = jax.vmap(wrapped.reset), jax.vmap(wrapped.step)
@@ -116,8 +114,8 @@ def make_train(cfg: config_lib.Config, env=None):
         fit_d, init_d = disc.fit, disc.init
     else:   # one skill: log d(z|s) = 0
         init_d = lambda key: None
-        fit_d = lambda st, s, z: (st, jnp.zeros(z.shape), {"disc_loss": jnp.zeros(()),
-                                                            "disc_accuracy": jnp.ones(())})
+        no_d = {"disc_loss": jnp.zeros(()), "disc_accuracy": jnp.ones(())}
+        fit_d = lambda st, s, z: (st, jnp.zeros(z.shape), no_d)
 
     # ---- acting: pi(a|s,z) in N envs, auto-reset, a new z and acting policy per episode --------
     def where_done(done, x, y):
@@ -159,14 +157,11 @@ def make_train(cfg: config_lib.Config, env=None):
         if num_goals > 0:
             goal = nstate.metrics["goal"].astype(jnp.int32)
             metrics["goal_hits"] = jnp.sum(jax.nn.one_hot(goal, num_goals), axis=0)
-        # Auto-reset (the true s' was stored above): a new reset draw per finished episode, as gym
-        # resets (its key apart from the run's, so an env whose reset draws nothing runs as with
-        # "first"), or each env's first reset state, as brax's AutoResetWrapper.
-        if t.reset == "fresh":
-            keys = jax.random.split(jax.random.fold_in(ts.rng, RESET_STREAM), N)
-            start = jax.lax.cond(jnp.any(done_b), v_reset, lambda k: ts.env_state, keys)
-        else:
-            start = ts.first_state
+        # Auto-reset (the true s' was stored above): a new reset draw per finished episode, as gym, from
+        # a key apart from the run's (a reset that draws nothing runs as "first"), or brax's first state.
+        keys = jax.random.split(jax.random.fold_in(ts.rng, RESET_STREAM), N)
+        start = ts.first_state if t.reset == "first" else jax.lax.cond(
+            jnp.any(done_b), v_reset, lambda k: ts.env_state, keys)
         reset = nstate.replace(
             pipeline_state=jax.tree.map(lambda x, y: where_done(done_b, x, y),
                                         start.pipeline_state, nstate.pipeline_state),

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
 import statistics
 import subprocess
@@ -100,6 +101,33 @@ def _reply(w, tree) -> dict:
     return json.loads(line)
 
 
+def run_interleaved(jobs, rounds: int):
+    """``jobs``: (tree, worker spec JSON, label). Each job gets a worker process; they compile one at
+    a time (no compile overlaps another), then their epochs are timed round by round in a shuffled
+    order, so the machine's drift falls on all alike. Returns (each worker's ready reply, its epoch
+    times, the 1-minute load as the rounds began)."""
+    workers, ready = [], []
+    for tree, spec, label in jobs:
+        w = subprocess.Popen([sys.executable, "-c", WORKER, str(tree), spec], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+        workers.append(w)
+        ready.append(_reply(w, tree))
+        print(f"compiled {label}: compile {ready[-1]['compile_s']:.1f} s", flush=True)
+    times = [[] for _ in jobs]
+    load = os.getloadavg()[0]      # a shared machine: what else runs beside the rounds
+    order, rng = list(range(len(jobs))), random.Random(0)
+    for _ in range(rounds):
+        rng.shuffle(order)
+        for i in order:
+            workers[i].stdin.write("epoch\n")
+            workers[i].stdin.flush()
+            times[i].append(_reply(workers[i], jobs[i][0])["epoch_s"])
+    for w in workers:
+        w.stdin.close()
+        w.wait()
+    return ready, times, load
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trees", nargs="+", required=True, metavar="DIR",
@@ -129,24 +157,7 @@ def main(argv=None):
     untimed = max(1, -(-warmup_steps(override(default_config("point_star", method), sets)) // spe))
     sets["train.total_env_steps"] = (a.rounds + untimed + 1) * spe
     spec = json.dumps({"method": method, "set": sets, "seeds": a.seeds, "untimed_epochs": untimed})
-    workers, ready = [], []
-    for t in trees:     # one at a time, so no compile overlaps another
-        w = subprocess.Popen([sys.executable, "-c", WORKER, str(t), spec], stdin=subprocess.PIPE,
-                             stdout=subprocess.PIPE, text=True)
-        workers.append(w)
-        ready.append(_reply(w, t))
-        print(f"compiled {t}: {ready[-1]}", flush=True)
-    times = [[] for _ in trees]
-    order, rng = list(range(len(trees))), random.Random(0)
-    for _ in range(a.rounds):
-        rng.shuffle(order)
-        for i in order:
-            workers[i].stdin.write("epoch\n")
-            workers[i].stdin.flush()
-            times[i].append(_reply(workers[i], trees[i])["epoch_s"])
-    for w in workers:
-        w.stdin.close()
-        w.wait()
+    ready, times, _ = run_interleaved([(t, spec, str(t)) for t in trees], a.rounds)
     res = {"preset": a.preset, "method": method, "set": sets, "seeds": a.seeds, "rounds": a.rounds,
            "trees": []}
     parts = []

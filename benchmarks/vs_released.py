@@ -23,15 +23,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.ab_trees import WORKER, _commit, _reply
+from benchmarks.ab_trees import _commit, run_interleaved
 from benchmarks.common import add_record_option, record
 
 # The released code's updates/s on the 2-core AMD EPYC VM (torch, 2 threads, its StarEnv, the
@@ -57,32 +55,17 @@ def main(argv=None):
     trees = [Path(t).resolve() for t in a.trees]
     spe, learning_starts = a.steps_per_epoch, 1000
     untimed = -(-learning_starts // spe) + 1     # the warm-up epochs and the first with updates
-    runs, workers, ready = [], [], []
+    runs, jobs = [], []
     for t in trees:
         for name in a.methods:
             method, sets = METHODS[name]
             sets = {**sets, "train.steps_per_epoch": spe, "train.learning_starts": learning_starts,
                     "train.total_env_steps": (a.rounds + untimed + 1) * spe}
             spec = json.dumps({"method": method, "set": sets, "seeds": 0, "untimed_epochs": untimed})
-            w = subprocess.Popen([sys.executable, "-c", WORKER, str(t), spec], stdin=subprocess.PIPE,
-                                 stdout=subprocess.PIPE, text=True)
             runs.append((t, name))
-            workers.append(w)
-            ready.append(_reply(w, t))     # one at a time, so no compile overlaps another
-            print(f"compiled {name} of {t}: compile {ready[-1]['compile_s']:.1f} s", flush=True)
-    load_before = os.getloadavg()
-    times = [[] for _ in runs]
-    order, rng = list(range(len(runs))), random.Random(0)
-    for _ in range(a.rounds):
-        rng.shuffle(order)
-        for i in order:
-            workers[i].stdin.write("epoch\n")
-            workers[i].stdin.flush()
-            times[i].append(_reply(workers[i], runs[i][0])["epoch_s"])
-    for w in workers:
-        w.stdin.close()
-        w.wait()
-    load = (load_before[0], os.getloadavg()[0])    # a shared machine: what else ran beside the rounds
+            jobs.append((t, spec, f"{name} of {t}"))
+    ready, times, load_before = run_interleaved(jobs, a.rounds)
+    load = (load_before, os.getloadavg()[0])    # a shared machine: what else ran beside the rounds
     res = {"steps_per_epoch": spe, "rounds": a.rounds, "released_updates_per_s": RELEASED, "load_1min": load,
            "runs": []}
     parts = []

@@ -2,6 +2,8 @@
 sampler draws them, the table's rows and the per-seed arrays that tables made apart merge from."""
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -29,9 +31,14 @@ def goals_of(goal_env, n: int, seed: int = 0, redraw: bool = True) -> tuple[np.n
 
 def solved_at_start(goal_env, goals: np.ndarray) -> np.ndarray:
     """(goals,) bool: the block's start is already inside the goal."""
+    return np.asarray(_start_check(goal_env)(jnp.asarray(goals)))
+
+
+@functools.lru_cache(maxsize=8)
+def _start_check(goal_env):
+    """The compiled check of ``solved_at_start``, one per env (the redraw rounds and the report reuse it)."""
     start = lambda g: goal_env.with_goal(g).reset(jax.random.key(0)).metrics["goal"] >= 0
-    opts = getattr(goal_env, "compiler_options", None)
-    return np.asarray(jax.jit(jax.vmap(start), compiler_options=opts)(jnp.asarray(goals)))
+    return jax.jit(jax.vmap(start), compiler_options=getattr(goal_env, "compiler_options", None))
 
 
 def goal_radius(goal_env) -> float:

@@ -81,7 +81,7 @@ FINGERS = ("robot0:r_gripper_finger_joint", "robot0:l_gripper_finger_joint")   #
 # XLA's CPU fusion emitters turn MJX's forward kinematics of this arm (a chain of a dozen bodies)
 # under vmap into loop fusions that recompute the chain for every output element, many times slower
 # than the older emitters; every program holding this env is compiled with them off (EnvSpec's
-# compiler_options). GPU compiles ignore the option.
+# compiler_options). The option exists only in XLA's CPU compiler: on other backends the env sets none.
 COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
@@ -137,7 +137,7 @@ class Fetch(PipelineEnv):
         self.density_axes = (3, 4, 5)
         self.density_bounds = (TABLE_XY_RANGE[0], TABLE_XY_RANGE[1],
                                (TABLE_HEIGHT - 0.05, TABLE_HEIGHT + 0.25))
-        self.compiler_options = dict(COMPILER_OPTIONS)
+        self.compiler_options = dict(COMPILER_OPTIONS) if jax.default_backend() == "cpu" else None
 
     # ---- model indices and the start state (MuJoCo C, once) ----------------------------------------
 

@@ -15,6 +15,7 @@ numbers it measured.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING, Callable, Mapping, Sequence
@@ -27,6 +28,8 @@ from smm_jax.train import make_env, make_train
 
 if TYPE_CHECKING:
     from experiments.report import Report
+
+TRACING = threading.Lock()   # one program traced at a time; their compiles run in parallel
 
 
 def _get(cfg, key):
@@ -69,7 +72,9 @@ def prepare(cfg: config_lib.Config, variants: Mapping[str, Mapping[str, float]],
         fn = jax.jit(jax.vmap(per_variant), **opts)
         arg = stacked
     t0 = time.perf_counter()
-    compiled = fn.lower(arg).compile()
+    with TRACING:     # tracing is not thread-safe (flax modules); XLA's compile, the long part, is
+        lowered = fn.lower(arg)
+    compiled = lowered.compile()
     return {"compiled": compiled, "arg": arg, "labels": labels, "seeds": seeds, "cfg": cfg,
             "compile_s": time.perf_counter() - t0}
 

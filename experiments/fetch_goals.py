@@ -122,7 +122,7 @@ def make_adaptation(cfg, args, goal_env):
 
 def prepare_method(cfg, goals: np.ndarray, args, goal_env) -> dict:
     """Compiles training ``args.seeds`` agents of ``cfg`` and the test on every goal as one program
-    (thread-safe, so methods can compile at once)."""
+    (methods compile at once in threads; their tracing takes turns)."""
     train = make_train(cfg)
     adapt_to = make_adaptation(cfg, args, goal_env)
     goals_j = jnp.asarray(goals)
@@ -135,7 +135,9 @@ def prepare_method(cfg, goals: np.ndarray, args, goal_env) -> dict:
 
     keys = engine.seed_keys(args.seeds, args.first_seed)
     t0 = time.perf_counter()
-    compiled = jax.jit(jax.vmap(one_seed), compiler_options=train.compiler_options).lower(keys).compile()
+    with engine.TRACING:    # one trace at a time (not thread-safe); the compiles run in parallel
+        lowered = jax.jit(jax.vmap(one_seed), compiler_options=train.compiler_options).lower(keys)
+    compiled = lowered.compile()
     return {"compiled": compiled, "keys": keys, "compile_s": time.perf_counter() - t0, "cfg": cfg}
 
 

@@ -18,9 +18,10 @@ runs seeds as one program (epoch by epoch: ``vmap_epoch(train.epoch)``); ``jax.v
 epoch ends with E evaluation episodes of the mixture (``eval_return``, ``eval_goal_hits``), as the
 released code's evaluation paths, from a key of their own, so the run does not change.
 
-Each piece has its own module (``env_spec``, ``density``, ``discriminator``, ``rewards``, ``bonus``,
-``sac``, ``history``, ``replay``, ``batching``), traced under ``smm.*`` named scopes
-(``smm.env_step``, ``smm.update``, ``smm.sac``, ...), so a profile can say which piece a kernel is.
+Each piece has its own module (``acting``, the env half; ``env_spec``, ``density``,
+``discriminator``, ``rewards``, ``bonus``, ``sac``, ``history``, ``replay``, ``batching``), traced
+under ``smm.*`` named scopes (``smm.env_step``, ``smm.update``, ``smm.sac``, ...), so a profile
+can say which piece a kernel is.
 """
 from __future__ import annotations
 
@@ -29,11 +30,11 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-from brax.envs.wrappers.training import EpisodeWrapper
 from flax import struct
 
 from smm_jax import config as config_lib
 from smm_jax import history, replay
+from smm_jax.acting import make_acting
 from smm_jax.batching import raw_key, summed_scan, tied_state, vmap_epoch  # noqa: F401 (vmap_epoch: API)
 from smm_jax.bonus import make_bonus
 from smm_jax.density import histogram, make_density
@@ -65,9 +66,6 @@ class TrainState:
     env_steps: jax.Array
     epoch: jax.Array
     rng: jax.Array
-
-
-RESET_STREAM = 2   # fold_in(rng, RESET_STREAM): the keys of the fresh resets (1: evaluation's)
 
 
 def make_env(cfg: config_lib.Config):
@@ -103,8 +101,6 @@ def make_train(cfg: config_lib.Config, env=None):
     obs_size, act_size, num_goals, grid = spec.observation_size, env.action_size, spec.num_goals, spec.grid
     log_pz, E = -jnp.log(float(K)), t.eval_episodes
     rollout = make_rollout(cfg, env, actions=t.eval_actions, spec=spec) if E > 0 else None
-    wrapped = EpisodeWrapper(env, spec.episode_length, 1)
-    v_reset, v_step = jax.vmap(wrapped.reset), jax.vmap(wrapped.step)
     sac = make_sac(cfg.sac, obs_size, act_size, K)
     density = make_density(cfg, spec, K)
     bonus = make_bonus(cfg, obs_size, act_size)
@@ -117,68 +113,8 @@ def make_train(cfg: config_lib.Config, env=None):
         no_d = {"disc_loss": jnp.zeros(()), "disc_accuracy": jnp.ones(())}
         fit_d = lambda st, s, z: (st, jnp.zeros(z.shape), no_d)
 
-    # ---- acting: pi(a|s,z) in N envs, auto-reset, a new z and acting policy per episode --------
-    def where_done(done, x, y):
-        d = jnp.reshape(done, done.shape + (1,) * (x.ndim - done.ndim))
-        return jnp.where(d, x, y)
-
-    def act(ts: TrainState, key, learning):
-        """pi(a|s,z) of each env's acting policy; before learning_starts the (untrained) policy acts, or
-        uniform random actions with ``train.warmup_actions = "uniform"``."""
-        obs = ts.env_state.obs
-        k_pi, k_rand = jax.random.split(key)
-        z1 = jax.nn.one_hot(ts.z, K)
-        if c.history_prob > 0.0:   # every env's action from its own policy: snapshots + current (slot H)
-            params = history.stacked(ts.history, ts.sac.policy)
-            a_all, _ = jax.vmap(sac.act, in_axes=(0, None, None, None))(params, obs, z1, k_pi)
-            a = a_all[ts.actor, jnp.arange(N)]
-        else:
-            a, _ = sac.act(ts.sac.policy, obs, z1, k_pi)
-        if t.warmup_actions == "policy":
-            return a
-        return jnp.where(learning, a, jax.random.uniform(k_rand, (N, act_size), minval=-1.0, maxval=1.0))
-
-    @jax.named_scope("smm.env_step")
-    def env_step(ts: TrainState, learning):
-        """Acts in all envs, stores the transitions, auto-resets finished episodes."""
-        rng, k_act, k_z, k_actor = jax.random.split(ts.rng, 4)
-        a = act(ts, k_act, learning)
-        with jax.named_scope("smm.env"):
-            nstate = v_step(ts.env_state, a)
-        s2, done, trunc, r_env = nstate.obs, nstate.done, nstate.info["truncation"], nstate.reward
-        transition = {"s": ts.env_state.obs, "z": ts.z, "a": a, "r_env": r_env, "s2": s2,
-                      "done": done * (1.0 - trunc) if t.bootstrap_time_limit else done, "truncation": trunc}
-        buffer = replay.add(ts.buffer, transition)
-        visits = None if grid is None else histogram.observe(ts.visits, s2, ts.z)
-        ep_return = ts.ep_return + r_env
-        done_b = done > 0
-        metrics = {"return_sum": jnp.sum(jnp.where(done_b, ep_return, 0.0)), "episodes": jnp.sum(done),
-                   "obs_sum": jnp.sum(s2, axis=0), "goal_hits": jnp.zeros(0), "r_env": jnp.mean(r_env)}
-        if num_goals > 0:
-            goal = nstate.metrics["goal"].astype(jnp.int32)
-            metrics["goal_hits"] = jnp.sum(jax.nn.one_hot(goal, num_goals), axis=0)
-        # Auto-reset (the true s' was stored above): a new reset draw per finished episode, as gym, from
-        # a key apart from the run's (a reset that draws nothing runs as "first"), or brax's first state.
-        keys = jax.random.split(jax.random.fold_in(ts.rng, RESET_STREAM), N)
-        start = ts.first_state if t.reset == "first" else jax.lax.cond(
-            jnp.any(done_b), v_reset, lambda k: ts.env_state, keys)
-        reset = nstate.replace(
-            pipeline_state=jax.tree.map(lambda x, y: where_done(done_b, x, y),
-                                        start.pipeline_state, nstate.pipeline_state),
-            obs=where_done(done_b, start.obs, s2),
-            done=jnp.zeros_like(done),
-            info=dict(nstate.info, steps=jnp.where(done_b, 0.0, nstate.info["steps"])))
-        z = jnp.where(done_b, jax.random.categorical(k_z, ts.z_logits, shape=(N,)), ts.z)
-        new_actor = history.draw_actor(k_actor, ts.history_count, H, N, c.history_prob, c.history_sampling)
-        ts = ts.replace(env_state=reset, z=z, actor=jnp.where(done_b, new_actor, ts.actor),
-                        ep_return=jnp.where(done_b, 0.0, ep_return), buffer=buffer, visits=visits,
-                        env_steps=ts.env_steps + N, rng=rng)
-        return ts, metrics
-
-    def no_env_metrics():
-        """env_step's metrics at zero (what the epoch's sums start from)."""
-        return {"return_sum": jnp.zeros(()), "episodes": jnp.zeros(()), "obs_sum": jnp.zeros(obs_size),
-                "goal_hits": jnp.zeros(num_goals), "r_env": jnp.zeros(())}
+    # ---- acting (smm_jax.acting): pi(a|s,z) in N envs, auto-reset, new z and acting policy -----
+    env_step, no_env_metrics, v_reset = make_acting(cfg, env, spec, sac)
 
     # ---- one update: sample -> fit q -> fit d -> pseudo-reward -> SAC step ----------------------
     @jax.named_scope("smm.update")
@@ -232,10 +168,11 @@ def make_train(cfg: config_lib.Config, env=None):
 
     def step(ts: TrainState):
         """One env step in every env, then U updates once past the warm-up; (ts, metrics)."""
-        learning = ts.env_steps >= warm
-        ts, em = env_step(ts, ts.env_steps >= t.learning_starts)
-        ts, um = jax.lax.cond(learning, updates, no_updates, ts)
-        return ts, (em, um, learning.astype(jnp.int32))
+        policy_acts = ts.env_steps >= t.learning_starts   # else uniform actions, if warmup_actions asks
+        updating = ts.env_steps >= warm                   # learning_starts, and one batch in the buffer
+        ts, em = env_step(ts, policy_acts)
+        ts, um = jax.lax.cond(updating, updates, no_updates, ts)
+        return ts, (em, um, updating.astype(jnp.int32))
 
     def init(key) -> TrainState:
         key = raw_key(key)

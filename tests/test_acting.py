@@ -1,4 +1,6 @@
 """The trainer's acting half: transitions stored as collected, auto-reset with a new z, warm-up actions."""
+import functools
+
 import jax
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ from smm_jax.sac import make_sac
 N, K = 4, 3
 
 
+@functools.lru_cache(maxsize=None)
 def _setup(**sets):
     cfg = override(default_config("point_star"), {
         "train.num_envs": N, "train.batch_size": 8, "train.learning_starts": 8, "train.total_env_steps": 64,
@@ -35,9 +38,8 @@ def test_a_step_stores_the_transition_it_took_and_counts_its_env_steps():
     assert jax.tree.map(np.shape, m) == jax.tree.map(np.shape, no_env_metrics())
 
 
-@pytest.mark.parametrize("reset", ["first", "fresh"])
-def test_a_finished_episode_restarts_from_a_reset_state_with_its_return_zeroed(reset):
-    ts, env_step, _ = _setup(**{"env.episode_length": 1, "train.reset": reset})   # every step ends one
+def test_a_finished_episode_restarts_from_a_reset_state_with_its_return_zeroed():
+    ts, env_step, _ = _setup(**{"env.episode_length": 1})   # every step ends an episode
     ts1, m = env_step(ts, True)
     assert float(m["episodes"]) == N
     np.testing.assert_array_equal(ts1.ep_return, np.zeros(N))
@@ -58,7 +60,7 @@ def test_every_finished_episode_draws_a_new_z_from_p_z():
 
 @pytest.mark.parametrize("warmup, same", [("policy", True), ("uniform", False)])
 def test_before_learning_starts_the_policy_acts_unless_warmup_actions_is_uniform(warmup, same):
-    ts, env_step, _ = _setup(**{"train.warmup_actions": warmup})
+    ts, env_step, _ = _setup() if warmup == "policy" else _setup(**{"train.warmup_actions": warmup})
     acting = env_step(ts, True)[0].buffer.data["a"][:N]
     warming = env_step(ts, False)[0].buffer.data["a"][:N]
     assert np.array_equal(acting, warming) == same

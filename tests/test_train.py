@@ -224,15 +224,23 @@ def test_episodes_act_with_historical_snapshots():
     assert not bool(np.any(m["nonfinite"]))
 
 
-def test_evaluation_episodes_leave_the_run_unchanged():
+POINT_SMALL = {"train.total_env_steps": 1000, "train.steps_per_epoch": 500, "train.learning_starts": 250,
+               "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
+               "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16)}
+
+
+@pytest.fixture(scope="module")
+def point_small():
+    """A short point_star run (train.reset fresh, no evaluation): (cfg, env, (state, metrics))."""
+    env = envs.make("point_star")
+    cfg = override(default_config("point_star"), POINT_SMALL)
+    return cfg, env, jax.jit(make_train(cfg, env))(jax.random.key(0))
+
+
+def test_evaluation_episodes_leave_the_run_unchanged(point_small):
     """train.eval_episodes adds the mixture's evaluation (sampled or mean actions) to each epoch's
     metrics and changes none of the run's own numbers."""
-    small = {"train.total_env_steps": 1000, "train.steps_per_epoch": 500, "train.learning_starts": 250,
-             "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
-             "sac.hidden": (16, 16), "smm.disc_hidden": (16, 16)}
-    env = envs.make("point_star")
-    cfg = override(default_config("point_star"), small)
-    plain = jax.jit(make_train(cfg, env))(jax.random.key(0))[1]
+    cfg, env, (_, plain) = point_small
     for actions in ("sample", "mean"):
         m = jax.jit(make_train(override(cfg, {"train.eval_episodes": 6, "train.eval_actions": actions}),
                                env))(
@@ -278,17 +286,13 @@ def test_each_episode_starts_from_a_new_reset_draw_or_the_first(reset):
     assert not np.array_equal(starts[0, 0], starts[0, 1])     # the envs' first draws differ either way
 
 
-def test_fresh_resets_leave_a_box2d_point_run_unchanged():
+def test_fresh_resets_leave_a_box2d_point_run_unchanged(point_small):
     """The Box2D point's reset draws nothing (the origin, at rest): train.reset fresh and first give
     bitwise the same run."""
-    env = envs.make("point_star")
-    runs = [jax.jit(make_train(override(default_config("point_star"), {
-        "train.total_env_steps": 1000, "train.steps_per_epoch": 500, "train.learning_starts": 500,
-        "train.num_envs": 4, "train.batch_size": 32, "train.updates_per_env_step": 0.25,
-        "sac.hidden": (16, 16),
-        "smm.disc_hidden": (16, 16), "train.reset": reset}),
-                               env))(jax.random.key(0)) for reset in ("fresh", "first")]
-    for k, v in runs[0][1].items():
-        np.testing.assert_array_equal(np.asarray(v), np.asarray(runs[1][1][k]), err_msg=k)
-    np.testing.assert_array_equal(np.asarray(runs[0][0].buffer.data["s2"]),
-                                  np.asarray(runs[1][0].buffer.data["s2"]))
+    cfg, env, fresh = point_small
+    assert cfg.train.reset == "fresh"
+    first = jax.jit(make_train(override(cfg, {"train.reset": "first"}), env))(jax.random.key(0))
+    for k, v in fresh[1].items():
+        np.testing.assert_array_equal(np.asarray(v), np.asarray(first[1][k]), err_msg=k)
+    np.testing.assert_array_equal(np.asarray(fresh[0].buffer.data["s2"]),
+                                  np.asarray(first[0].buffer.data["s2"]))

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import os
 import sys
 from pathlib import Path
 
@@ -42,8 +43,9 @@ def build(spec):
     return envs.make(name, **kw)
 
 
-def measure(env, n, steps, repeats):
-    """Raw env steps/s of ``n`` vmapped envs over a jitted scan of ``steps`` steps (no auto-reset)."""
+def measure(env, n, steps, repeats, plain=False):
+    """Raw env steps/s of ``n`` vmapped envs over a jitted scan of ``steps`` steps (no auto-reset);
+    ``plain``: a plain ``jax.jit`` as brax code writes it, without the env's compiler options."""
     def run(key):
         s = jax.vmap(env.reset)(jax.random.split(key, n))
 
@@ -55,7 +57,7 @@ def measure(env, n, steps, repeats):
             return (s, k), ()
         (s, _), _ = jax.lax.scan(body, (s, key), jnp.arange(steps))
         return s.obs
-    opts = getattr(env, "compiler_options", None)     # the env's XLA options, as the trainer uses them
+    opts = None if plain else getattr(env, "compiler_options", None)   # the env's, as the trainer uses
     compile_s, best, _ = timed(jax.jit(run, compiler_options=opts), jax.random.PRNGKey(0), repeats=repeats)
     return {"n": n, "steps": steps, "steps_per_s": n * steps / best, "run_s": best, "compile_s": compile_s}
 
@@ -68,6 +70,8 @@ def parser() -> argparse.ArgumentParser:
                         "ant_star:jacobian=sparse")
     p.add_argument("--steps", type=int, default=100, help="env steps per timed scan")
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--plain-jit", action="store_true",
+                   help="compile without the env's compiler_options, as brax code would (XLA_FLAGS apply)")
     add_record_option(p)
     return p
 
@@ -79,7 +83,8 @@ def main(argv=None):
         env = build(name)
         results[name] = []
         for n in a.n:
-            r = measure(env, n, a.steps, a.repeats)
+            r = dict(measure(env, n, a.steps, a.repeats, a.plain_jit), plain_jit=a.plain_jit,
+                     xla_flags=os.environ.get("XLA_FLAGS", ""))
             results[name].append(r)
             print(f"{name:10s} N={n:6d}  {r['steps_per_s']:12.0f} steps/s  compile {r['compile_s']:.1f}s",
                   flush=True)
@@ -87,7 +92,8 @@ def main(argv=None):
         return results
     nums = "; ".join(f"{name}: " + ", ".join(f"N={r['n']} {r['steps_per_s']:.0f} ({r['compile_s']:.0f}s)" for r in rs)
                      for name, rs in results.items())
-    out = record("env_throughput", results, "steps/s at each N (compile s): " + nums)
+    how = f"plain jax.jit, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; " if a.plain_jit else ""
+    out = record("env_throughput", results, how + "steps/s at each N (compile s): " + nums)
     print(f"wrote {out} and a line in benchmarks/RESULTS.md")
     return results
 

@@ -53,7 +53,7 @@ from brax.mjx.pipeline import _reformat_contact
 from mujoco import mjx
 
 import envs as _envs
-from envs.fetch_model import fetch_spec, mat2euler
+from envs.fetch_model import COMPILER_OPTIONS, cpu_flag_for_plain_jit, fetch_spec, mat2euler
 
 NAME = "fetch"
 TASKS = ("explore", "goal")
@@ -78,13 +78,6 @@ INITIAL_QPOS = {"robot0:slide0": 0.405, "robot0:slide1": 0.48, "robot0:slide2": 
                 "object0:joint": [1.25, 0.53, 0.4, 1.0, 0.0, 0.0, 0.0]}
 GRIPPER_EXTRA_HEIGHT = 0.2
 FINGERS = ("robot0:r_gripper_finger_joint", "robot0:l_gripper_finger_joint")   # gym's order
-# XLA's CPU fusion emitters turn MJX's forward kinematics of this arm (a chain of a dozen bodies)
-# under vmap into loop fusions that recompute the chain for every output element, many times slower
-# than the older emitters; every program holding this env is compiled with them off (EnvSpec's
-# compiler_options). The option exists only in XLA's CPU compiler: on other backends the env sets none.
-COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
-
-
 def _is_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -121,6 +114,7 @@ class Fetch(PipelineEnv):
         c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
         c(NAME, "iterations", _is_int(iterations, 1), "an integer >= 1")
         c(NAME, "ls_iterations", _is_int(ls_iterations, 1), "an integer >= 1")
+        cpu_flag_for_plain_jit()      # before the first jax op below starts the backends
         self.spec = fetch_spec(iterations, ls_iterations)
         mj = self.spec.compile()
         self._ids(mj)

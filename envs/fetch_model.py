@@ -25,6 +25,7 @@ import io
 import os
 import warnings
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -36,6 +37,33 @@ EXTRA = "pip install -e '.[fetch]'"
 FINGER_GEOMS = ("robot0:r_gripper_finger_link", "robot0:l_gripper_finger_link")
 # collision bits: fingers hit block and table; block hits table and floor (nothing else collides)
 _BITS = {"finger": (2, 0), "object0": (1, 2), "table0": (0, 3), "floor0": (0, 1)}
+
+# XLA's CPU fusion emitters turn MJX's forward kinematics of this arm (a chain of a dozen bodies)
+# under vmap into loop fusions that recompute the chain for every output element, many times slower
+# to compile and to run than the older emitters. So they are off for this env: through XLA_FLAGS when
+# the env is built before jax starts its backends (then a plain jax.jit, as brax code writes it, gets
+# it too: ``cpu_flag_for_plain_jit``), and always for the trainer's programs (EnvSpec's
+# compiler_options). The option exists only in XLA's CPU compiler: on other backends the env sets none.
+COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
+
+
+def cpu_flag_for_plain_jit() -> bool:
+    """Adds ``CPU_FLAG`` to XLA_FLAGS while jax's backends have not started (a flag the user set
+    stays theirs); after they started, XLA has read its flags: a one-line warning says what to do.
+    True when a plain ``jax.jit`` of this env compiles with the fusion emitters off."""
+    from jax._src import xla_bridge
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_use_fusion_emitters" in flags:
+        return "xla_cpu_use_fusion_emitters=false" in flags
+    if not xla_bridge.backends_are_initialized():
+        os.environ["XLA_FLAGS"] = f"{flags} {CPU_FLAG}".strip()
+        return True
+    if jax.default_backend() == "cpu":
+        warnings.warn(f"{NAME}: jax started before this env was built, so a plain jax.jit of its step "
+                      f"compiles slowly on the CPU; build the env first or set XLA_FLAGS={CPU_FLAG} "
+                      "(the smm-jax trainer sets it per program itself)", stacklevel=3)
+    return False
 
 
 def model_path() -> str:

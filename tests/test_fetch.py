@@ -26,6 +26,24 @@ def env():
     return envs.make("fetch")
 
 
+def test_a_plain_jit_gets_the_cpu_flag_when_the_env_is_built_before_jax_starts(monkeypatch):
+    """Before the backends start, building the env adds the flag to XLA_FLAGS (brax code's plain
+    jax.jit then compiles with it); a flag the user set stays; after they started, a warning."""
+    from jax._src import xla_bridge
+    monkeypatch.setattr(xla_bridge, "backends_are_initialized", lambda: False)
+    monkeypatch.setenv("XLA_FLAGS", "--xla_dump_to=/tmp/x")
+    assert fetch_model.cpu_flag_for_plain_jit()
+    assert fetch_model.os.environ["XLA_FLAGS"] == "--xla_dump_to=/tmp/x " + fetch_model.CPU_FLAG
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
+    assert not fetch_model.cpu_flag_for_plain_jit()
+    assert fetch_model.os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
+    monkeypatch.setattr(xla_bridge, "backends_are_initialized", lambda: True)
+    monkeypatch.delenv("XLA_FLAGS")
+    with pytest.warns(UserWarning, match="build the env first or set XLA_FLAGS"):
+        assert not fetch_model.cpu_flag_for_plain_jit()
+    assert "XLA_FLAGS" not in fetch_model.os.environ
+
+
 def test_model_edits_leave_only_fingers_block_table_floor_colliding():
     import mujoco
     from mujoco import mjx

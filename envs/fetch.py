@@ -98,7 +98,7 @@ class Fetch(PipelineEnv):
     def __init__(self, task: str = "explore", reward: str = "released", goal=TEST_GOAL,
                  distance_threshold: float = 0.1, terminate_upon_failure: bool | None = None,
                  init_object_pos: str = "center", episode_length: int = 50, n_frames: int = N_SUBSTEPS,
-                 iterations: int = 20, ls_iterations: int = 20):
+                 iterations: int = 20, ls_iterations: int = 20, tolerance: float = 1e-8):
         c = _envs.check
         c(NAME, "task", task in TASKS, "one of " + ", ".join(TASKS))
         c(NAME, "reward", reward in REWARDS, "one of " + ", ".join(REWARDS))
@@ -114,8 +114,9 @@ class Fetch(PipelineEnv):
         c(NAME, "n_frames", _is_int(n_frames, 1), "an integer >= 1")
         c(NAME, "iterations", _is_int(iterations, 1), "an integer >= 1")
         c(NAME, "ls_iterations", _is_int(ls_iterations, 1), "an integer >= 1")
+        c(NAME, "tolerance", _is_num(tolerance) and tolerance > 0, "a positive number")
         cpu_flag_for_plain_jit()      # before the first jax op below starts the backends
-        self.spec = fetch_spec(iterations, ls_iterations)
+        self.spec = fetch_spec(iterations, ls_iterations, tolerance)
         mj = self.spec.compile()
         self._ids(mj)
         self._start = self._start_state(mj, n_frames)

@@ -11,10 +11,11 @@ takes it and runs it fast; the arm keeps its real kinematics and inertias (every
     slow anyway. The geoms keep their own friction / condim / solref / solimp, so the contacts that
     remain are the model's;
   * the solver's ``iterations`` / ``ls_iterations`` (the model: Newton 100 / 50) are options, 20 / 20 by
-    default (the solver stops once converged, so the cap costs little). Known issue: under ``vmap`` the
-    resting block creeps by millimetres on the table over an episode (float32; unbatched it holds, as
-    in MuJoCo C), and the gripper sags by millimetres in MJX (not in C); cause open, numbers in
-    docs/protocol.md (Fetch section);
+    default, and its ``tolerance`` (the model's 1e-8) an option too (under ``vmap`` the solver runs until
+    every env has converged or the cap is reached). Known issue: under ``vmap`` the resting block
+    creeps by millimetres on the table over an episode (float32; unbatched it holds, as in MuJoCo C),
+    and the gripper sags by millimetres in MJX (not in C); cause open, numbers in docs/protocol.md
+    (Fetch section);
   * nothing else: the mocap weld, the fingers' position servos (kp 30000, ctrlrange 0..0.2), the
     timestep 0.002 s and Euler integration are the model's.
 """
@@ -82,7 +83,7 @@ def model_path() -> str:
     return path
 
 
-def fetch_spec(iterations: int = 20, ls_iterations: int = 20) -> mujoco.MjSpec:
+def fetch_spec(iterations: int = 20, ls_iterations: int = 20, tolerance: float = 1e-8) -> mujoco.MjSpec:
     """gym's pick-and-place model, MJX-ready (see the module docstring for the edits)."""
     spec = mujoco.MjSpec.from_file(model_path())
     for g in spec.geoms:
@@ -92,6 +93,7 @@ def fetch_spec(iterations: int = 20, ls_iterations: int = 20) -> mujoco.MjSpec:
         g.contype, g.conaffinity = _BITS.get(key, (0, 0))
     spec.option.iterations = iterations
     spec.option.ls_iterations = ls_iterations
+    spec.option.tolerance = tolerance
     return spec
 
 

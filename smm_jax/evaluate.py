@@ -88,7 +88,8 @@ def hall_fractions(counts, env, grid):
     return frac / jnp.maximum(jnp.sum(c), 1e-12)
 
 
-def make_rollout(cfg, env, horizon: int | None = None, actions: str = "sample", spec=None):
+def make_rollout(cfg, env, horizon: int | None = None, actions: str = "sample", spec=None, record=None,
+                 same_start: bool = False):
     """``rollout(params, actor, z, key) -> (obs (E, T, obs), goal (E, T), reward (E, T), alive (E, T))``.
 
     ``params`` is a stack of policy params with a leading axis; episode e acts with ``params[actor[e]]`` and
@@ -96,15 +97,18 @@ def make_rollout(cfg, env, horizon: int | None = None, actions: str = "sample", 
     ``actions="mean"`` the tanh of the policy's mean. ``alive`` is 1 up to and including the step that ends
     the episode (an env that terminates, as ant_star does) and 0 after it, where the scan keeps stepping; the
     goal is then -1 and the reward 0, so the steps after a termination count nowhere. ``spec``: the env's
-    ``EnvSpec`` under ``cfg``, when the caller has it."""
+    ``EnvSpec`` under ``cfg``, when the caller has it. ``record(state)``, when given, adds a fifth output:
+    what it returns of each step's env state, stacked (E, T, ...) (the physics, for drawing it);
+    ``same_start``: every episode starts from the first one's reset, so episodes differ by skill and
+    policy only (the skills side by side in a video)."""
     K = cfg.smm.num_skills
     spec = spec_of(cfg, env) if spec is None else spec
     T = spec.episode_length if horizon is None else horizon
     sac = make_sac(cfg.sac, spec.observation_size, env.action_size, K)
 
-    def one_episode(params, z, key):
+    def one_episode(params, z, key, start):
         k_reset, k_act = jax.random.split(key)
-        state = env.reset(k_reset)
+        state = env.reset(k_reset) if start is None else start
         z1 = jax.nn.one_hot(z, K)
 
         def step(carry, k):
@@ -117,14 +121,18 @@ def make_rollout(cfg, env, horizon: int | None = None, actions: str = "sample", 
             goal = state.metrics["goal"].astype(jnp.int32) if spec.num_goals > 0 else jnp.full((), -1)
             goal = jnp.where(alive, goal, -1)
             out = (state.obs, goal, jnp.where(alive, state.reward, 0.0), alive.astype(jnp.float32))
-            return (state, alive & (state.done == 0)), out
+            return (state, alive & (state.done == 0)), out + ((record(state),) if record else ())
 
         _, out = jax.lax.scan(step, (state, jnp.ones((), bool)), jax.random.split(k_act, T))
         return out
 
     def rollout(params, actor, z, key):
         per_episode = jax.tree.map(lambda p: p[actor], params)
-        return jax.vmap(one_episode)(per_episode, z, jax.random.split(key, z.shape[0]))
+        keys = jax.random.split(key, z.shape[0])
+        if same_start:
+            start = env.reset(jax.random.split(keys[0])[0])
+            return jax.vmap(one_episode, in_axes=(0, 0, 0, None))(per_episode, z, keys, start)
+        return jax.vmap(lambda p, z, k: one_episode(p, z, k, None))(per_episode, z, keys)
 
     return rollout
 

@@ -9,5 +9,6 @@
 
 Everything here is I/O on top of the pure core; the core never imports it.
 """
-from smm_jax.runs.rundir import RunDir, RunDirError, atomic_write_json, atomic_write_text  # noqa: F401
+from smm_jax.runs.rundir import (RunDir, RunDirError, atomic_path, atomic_write_json,  # noqa: F401
+                                 atomic_write_text)
 from smm_jax.runs.metrics import MetricsLog, TensorBoard, jsonable, read_metrics  # noqa: F401

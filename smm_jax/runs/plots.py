@@ -6,8 +6,6 @@ top of the heatmaps and trajectories.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -35,18 +33,13 @@ def pyplot():
 
 def save_figure(fig, path) -> str:
     """Saves ``fig`` atomically to ``path`` (format from the suffix) and closes it."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        from smm_jax.runs.rundir import _umask
+    from smm_jax.runs.rundir import atomic_path
 
-        os.chmod(tmp, 0o666 & ~_umask())
-        fig.savefig(tmp, dpi=120, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
-        os.replace(tmp, path)
+    path = Path(path)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=120, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         pyplot().close(fig)
     return str(path)
 
@@ -178,6 +171,19 @@ def plot_heatmaps(visits: np.ndarray, grid, path, star=None, title: str = "", se
     return save_figure(fig, path)
 
 
+def draw_background(ax, star=None, grid=None):
+    """What a top-down view of the env's xy is drawn on: the maze to scale (star envs), else the
+    grid's extent (its first two axes; a 1-D grid gets y in [0, 1]) at equal aspect, else nothing
+    (matplotlib's autoscale on the data)."""
+    if star is not None:
+        star.draw(ax, goal_labels=False)
+    elif grid is not None:
+        (x0, x1), (y0, y1) = (grid.extent + ((0.0, 1.0),))[:2]
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+
+
 def plot_trajectories(trajectories: dict[str, np.ndarray], path, grid=None, star=None, title: str = "",
                       max_episodes: int = 8) -> str:
     """Top-down trajectories, one panel per group: ``{name: xy (episodes, T, 2)}`` (NaN where an
@@ -192,19 +198,13 @@ def plot_trajectories(trajectories: dict[str, np.ndarray], path, grid=None, star
         xy = np.asarray(trajectories[name])
         if xy.shape[-1] == 1:
             xy = np.concatenate([xy, np.zeros_like(xy)], -1)
-        if star is not None:
-            star.draw(ax, goal_labels=False)
+        draw_background(ax, star, grid)
         for e in range(min(max_episodes, xy.shape[0])):
             ax.plot(xy[e, :, 0], xy[e, :, 1], lw=0.8, color=cmap(e / max(1, max_episodes - 1)), alpha=0.8)
             last = np.flatnonzero(np.isfinite(xy[e, :, 0]))     # NaN after an episode's termination
             if last.size:
                 ax.plot(xy[e, last[-1], 0], xy[e, last[-1], 1], "o", ms=2.5,
                         color=cmap(e / max(1, max_episodes - 1)))
-        if star is None and grid is not None:
-            (x0, x1), (y0, y1) = (grid.extent + ((0.0, 1.0),))[:2]
-            ax.set_xlim(x0, x1)
-            ax.set_ylim(y0, y1)
-            ax.set_aspect("equal")
         ax.set_title(name.replace("_", " "), fontsize=9)
         ax.tick_params(labelsize=7)
     for ax in list(axes.flat)[len(names):]:

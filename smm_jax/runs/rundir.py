@@ -1,6 +1,7 @@
 """The run directory: creating one safely, recognising one, atomic writes of its small files."""
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -37,6 +38,23 @@ def atomic_write_text(path, text: str) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """A temporary path beside ``path``, with its suffix (writers that go by the suffix pick the
+    format from it), that becomes ``path`` by a rename when the block ends, or is removed if the
+    block raises: for files written by a library (a figure, a video) rather than as text."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def _umask() -> int:

@@ -15,7 +15,9 @@ Contract every env here keeps (the trainer relies on nothing else):
     observation that q(s|z) and d(z|s) look at) and ``density_bounds`` ((low, high), one pair per axis).
     An env from elsewhere may leave any of them out (see ``smm_jax.env_spec``);
   * optionally a class attribute ``DEFAULTS``: the trainer's config defaults on this env, as dotted
-    keys (``smm_jax.configure`` applies them before the method's).
+    keys (``smm_jax.configure`` applies them before the method's);
+  * optionally ``VIDEO_CAMERA``, for an env whose physics is a MuJoCo model: the ``mujoco.MjvCamera``
+    fields its videos are drawn from (``trackbodyid`` makes it a tracking camera; ``smm_jax.video``).
 This package imports nothing from ``smm_jax``.
 """
 from __future__ import annotations
@@ -25,8 +27,13 @@ import difflib
 import importlib
 import inspect
 import io
+import os
 import warnings
 
+# MuJoCo picks its OpenGL backend when it is first imported (here): headless EGL for the videos'
+# offscreen renderer, unless the user chose one. mujoco catches a backend that fails to load, so a
+# machine without EGL still imports and trains; only rendering fails (smm_jax.video says why).
+os.environ.setdefault("MUJOCO_GL", "egl")
 # mujoco.mjx prints "Failed to import warp" to stdout when the optional warp backend is absent;
 # MJX's JAX backend, which we use, does not need it, so keep it out of the CLI's output.
 with contextlib.redirect_stdout(io.StringIO()):

@@ -91,6 +91,9 @@ class AntStar(StarPipelineEnv):
     # The trainer's defaults on this env (dotted config keys; smm_jax.configure applies them):
     # App. D's reward scale for the Ant, 5000-step epochs (10 episodes of 500 steps), 500k env steps.
     DEFAULTS = {"smm.reward_scale": 25.0, "train.steps_per_epoch": 5000, "train.total_env_steps": 500_000}
+    # videos: a camera tracking the torso from high above, near enough to see the legs move, far
+    # enough to see the walls around it (which hall it is in)
+    VIDEO_CAMERA = {"trackbodyid": 1, "distance": 12.0, "elevation": -70.0, "azimuth": 90.0}
 
     def __init__(self, num_halls: int = 3, hall_length: float = 5.0, goal_probs=None,
                  episode_length: int = 500, hall_width: float = 3.0, centre_radius: float = 4.0,

@@ -4,6 +4,7 @@
                   [--seeds N | --seed S] [--steps N] [--out DIR] [--overwrite] [--resume DIR]
                   [--checkpoint-every K] [--keep K] [--quiet] [--no-plot]
     smm-jax eval RUN_DIR [--episodes N] [--render] [--seed S]
+                 [--video] [--html] [--frames N] [--size WxH] [--skills LIST]
     smm-jax plot RUN_DIR [RUN_DIR ...] [--format png|svg|pdf] [--out FILE]
     smm-jax envs [--render NAME] [--out FILE] [--set env.option=value ...]
     smm-jax keys [--env NAME] [--method M] [--markdown]
@@ -63,8 +64,9 @@ def _user_errors() -> tuple:
     from smm_jax.checkpoint import CheckpointError
     from smm_jax.config import ConfigError
     from smm_jax.runs import RunDirError
+    from smm_jax.video import VideoError
 
-    return (UsageError, ConfigError, envs.EnvError, RunDirError, CheckpointError)
+    return (UsageError, ConfigError, envs.EnvError, RunDirError, CheckpointError, VideoError)
 
 
 def _setup_compile_cache():
@@ -127,11 +129,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("eval", help="roll out a trained run's skills and mixtures",
                        description="Restore a run's latest checkpoint, roll out each skill, the current and "
-                                   "the historical mixture; print coverage and entropy; write eval.json.")
+                                   "the historical mixture; print coverage and entropy; write eval.json. "
+                                   "--video and --html show each skill's episode from one start.")
     e.add_argument("run", metavar="RUN_DIR")
     e.add_argument("--episodes", type=int, default=16, help="episodes per skill / mixture (16)")
     e.add_argument("--render", action="store_true", help="write trajectories.png (top-down)")
     e.add_argument("--seed", type=int, default=0, help="rollout seed (0)")
+    e.add_argument("--video", action="store_true",
+                   help="write video.mp4 (video.gif without imageio-ffmpeg: pip install -e '.[video]'): "
+                        "the skills side by side, each from the same start; MuJoCo's renderer for "
+                        "ant_star, fetch and brax envs, a top-down view for the others")
+    e.add_argument("--html", action="store_true",
+                   help="write viewer.html: brax's 3-D viewer of each skill's episode, with a skill "
+                        "selector (MuJoCo envs: ant_star, fetch, brax:NAME); opening it needs a network "
+                        "connection (brax's viewer loads three.js from public CDNs)")
+    e.add_argument("--frames", type=int, metavar="N",
+                   help="steps of each skill's episode in --video / --html (default: the episode length)")
+    e.add_argument("--size", metavar="WxH", help="one skill's tile in --video, in pixels (320x240)")
+    e.add_argument("--skills", metavar="LIST", help="skills for --video / --html, e.g. 0,2,3 (default all)")
     e.set_defaults(func=cmd_eval)
 
     pl = sub.add_parser("plot", help="learning curves and visitation heatmaps of runs")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import re
 import sys
 from pathlib import Path
 
@@ -51,6 +52,7 @@ def cmd_eval(args) -> int:
         raise UsageError(f"--episodes must be >= 1 (got {args.episodes})")
     say = lambda text: print(text, file=sys.stderr, flush=True)
     run, info, cfg, env, grid = _open_run(args.run)
+    media = _media_options(args, cfg, env)          # checked before anything is rolled out
     seeds = info.get("seeds") or [cfg.train.seed]
     path, raw = _restore_raw(run, say)
     result, trajectories = evaluate_seeds(cfg, env, raw, seeds, args.episodes, args.seed)
@@ -63,7 +65,63 @@ def cmd_eval(args) -> int:
                                       star=getattr(env, "star", None),
                                       title=f"{cfg.env.name} / {cfg.method}: trajectories (seed {seeds[0]})")
         say(f"trajectories: {out}")
+    if media is not None:
+        _write_media(args, run, cfg, env, raw, seeds, path.name, *media, say)
     return 0
+
+
+def _media_options(args, cfg, env):
+    """(frames, (width, height), skills) of --video / --html, checked; None without them."""
+    from smm_jax import video, viewer
+
+    given = [f for f, v in (("--frames", args.frames), ("--size", args.size), ("--skills", args.skills))
+             if v is not None]
+    if not (args.video or args.html):
+        if given:
+            raise UsageError(f"{', '.join(given)}: only with --video or --html")
+        return None
+    if args.frames is not None and args.frames < 1:
+        raise UsageError(f"--frames must be >= 1 (got {args.frames})")
+    size = video.DEFAULT_SIZE
+    if args.size is not None:
+        m = re.fullmatch(r"(\d+)x(\d+)", args.size)
+        size = tuple(map(int, m.groups())) if m else (0, 0)
+        if not all(16 <= v <= 4096 and v % 2 == 0 for v in size):
+            raise UsageError(f"--size must be WIDTHxHEIGHT in pixels, each even and in 16..4096, e.g. "
+                             f"320x240 (got {args.size!r})")
+    K, skills = cfg.smm.num_skills, None
+    if args.skills is not None:
+        items = args.skills.split(",")
+        skills = [int(k) for k in items if k.strip().isdigit()]
+        if len(skills) != len(items) or not all(k < K for k in skills) or len(set(skills)) != len(skills):
+            raise UsageError(f"--skills must be distinct skills in 0..{K - 1}, comma-separated, e.g. 0,2 "
+                             f"(got {args.skills!r})")
+    if args.html and not viewer.supported(env):
+        raise UsageError(f"--html needs {viewer.NEEDS}; {cfg.env.name} is not one (--video draws it "
+                         "top-down)")
+    if args.video and video.mj_model(env) is not None:
+        video.open_renderer(video.mj_model(env), size).close()    # no OpenGL here: said now
+    return args.frames, size, skills
+
+
+def _write_media(args, run, cfg, env, raw, seeds, checkpoint, frames, size, skills, say):
+    """--video / --html of the first seed's skills, each from the same start."""
+    import jax
+
+    from smm_jax import video, viewer
+
+    rollout = video.SkillRollout(cfg, env, frames, skills)
+    policy = raw["sac"]["policy"]
+    if len(seeds) > 1:
+        policy = jax.tree.map(lambda x: x[0], policy)
+    episodes = rollout(policy, jax.random.key(args.seed))
+    title = f"{cfg.env.name} / {cfg.method}, seed {seeds[0]}, {checkpoint}"
+    if args.video:
+        out, n = video.write(run.path / "video", video.draw(rollout, episodes, size), rollout.fps)
+        say(f"video: {out} ({n} frames at {rollout.fps} fps, skills {list(rollout.skills)})")
+    if args.html:
+        out = viewer.write(run.path / "viewer.html", env, episodes, rollout.skills, title)
+        say(f"viewer: {out} ({viewer.OFFLINE})")
 
 
 def cmd_plot(args) -> int:

@@ -125,9 +125,12 @@ class Hooks:
 
 
 def run_epochs(runner: Runner, ts, start: int, num_epochs: int, *, save: Callable, save_every: int,
-               record: Callable, stop: GracefulStop, hooks: Hooks | None = None):
+               record: Callable, stop: GracefulStop, hooks: Hooks | None = None,
+               peek: Callable | None = None):
     """Epochs start+1 .. num_epochs (or ``hooks.stop_after``) of ``runner`` from state ``ts``.
-    ``save(epoch, ts)`` checkpoints; ``record(epoch, host)`` writes an epoch's per-seed metrics.
+    ``save(epoch, ts)`` checkpoints; ``record(epoch, host)`` writes an epoch's per-seed metrics;
+    ``peek(epoch, ts)``, when given, sees each good epoch's state before it is donated to the next
+    epoch (to copy out what is read later, as a video's policy; it should not wait on the device).
     Returns (ts, last epoch done, status, the seeds' non-finite losses): status is "done",
     "stopped" (``stop_after``), "nonfinite" or "interrupted". ``ts`` is donated to each epoch:
     the returned one is the last epoch's, and valid."""
@@ -148,6 +151,8 @@ def run_epochs(runner: Runner, ts, start: int, num_epochs: int, *, save: Callabl
         stopping = stop.requested and epoch < stop_at    # a later Ctrl-C: the next epoch
         if not bad and (epoch % save_every == 0 or epoch == num_epochs or stopping):
             save(epoch, ts)
+        if not bad and peek is not None:
+            peek(epoch, ts)
         pending = None if bad or stopping or epoch == stop_at else runner.epoch(ts)
         done = epoch
         record(epoch, host)

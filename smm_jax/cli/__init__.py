@@ -2,7 +2,7 @@
 
     smm-jax train [--env point_star] [--method smm|sac] [--config FILE] [--set key=value ...]
                   [--seeds N | --seed S] [--steps N] [--out DIR] [--overwrite] [--resume DIR]
-                  [--checkpoint-every K] [--keep K] [--quiet] [--no-plot]
+                  [--checkpoint-every K] [--keep K] [--quiet] [--no-plot] [--video-every N]
     smm-jax eval RUN_DIR [--episodes N] [--render] [--seed S]
                  [--video] [--html] [--frames N] [--size WxH] [--skills LIST]
     smm-jax plot RUN_DIR [RUN_DIR ...] [--format png|svg|pdf] [--out FILE]
@@ -125,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--keep", type=int, default=3, metavar="K", help="checkpoints kept (3)")
     t.add_argument("--quiet", action="store_true", help="no live bar: a line every few epochs")
     t.add_argument("--no-plot", action="store_true", help="skip heatmap.png / curves.png at the end")
+    t.add_argument("--video-every", type=int, metavar="N",
+                   help="every N epochs a video of the first seed's skills, as `eval --video`, to "
+                        "videos/epoch_<N>.mp4 (.gif without imageio-ffmpeg) and to TensorBoard (an "
+                        "animated image); its rollout compiles once, apart from training")
     t.set_defaults(func=cmd_train)
 
     e = sub.add_parser("eval", help="roll out a trained run's skills and mixtures",

@@ -67,6 +67,8 @@ def cmd_train(args, hooks=None) -> int:
         raise UsageError(f"--checkpoint-every must be >= 1 (got {args.checkpoint_every})")
     if args.keep < 1:
         raise UsageError(f"--keep must be >= 1 (got {args.keep})")
+    if args.video_every is not None and args.video_every < 1:
+        raise UsageError(f"--video-every must be >= 1 (got {args.video_every})")
     if args.resume:
         given = [f for f, v in (("--env", args.env), ("--method", args.method), ("--config", args.config),
                                 ("--set", args.set), ("--steps", args.steps), ("--seeds", args.seeds),
@@ -90,6 +92,7 @@ def cmd_train(args, hooks=None) -> int:
     with contextlib.redirect_stdout(io.StringIO()):
         train = make_train(cfg)           # validates and builds the env: errors before any write
     runner = runner_lib.Runner(train, seeds, args.devices)
+    videos = EpochVideos(args.video_every, cfg, train.env, run, seeds) if args.video_every else None
     num_epochs = train.num_epochs
     say = lambda text: print(text, file=sys.stderr, flush=True)
 
@@ -141,6 +144,8 @@ def cmd_train(args, hooks=None) -> int:
         for rec in records:
             tb.add(rec["seed"], rec)
         bar.update(epoch, int(np.max(host["env_steps"])), _progress_values(host, records))
+        if videos is not None:
+            videos.write(epoch, int(np.max(host["env_steps"])), tb, say)
 
     if ts is None:
         ts = runner.init(runner.keys)
@@ -149,7 +154,7 @@ def cmd_train(args, hooks=None) -> int:
         with bar, runner_lib.GracefulStop(say) as stop:
             ts, done_epoch, status, bad = runner_lib.run_epochs(
                 runner, ts, start_epoch, num_epochs, save=save, save_every=args.checkpoint_every,
-                record=record, stop=stop, hooks=hooks)
+                record=record, stop=stop, hooks=hooks, peek=videos and videos.peek)
             if status == "nonfinite":
                 where = (f"Last good checkpoint: {last_ckpt} (smm-jax train --resume {run})." if last_ckpt
                          else "No checkpoint was saved before it.")
@@ -184,6 +189,55 @@ def cmd_train(args, hooks=None) -> int:
             say(f"smm-jax: warning: plotting failed ({type(e).__name__}: {e}); metrics are in "
                 f"{run.metrics_file}")
     return code
+
+
+class EpochVideos:
+    """--video-every N: after every N-th epoch, a video of the first seed's skills (as ``eval --video``,
+    from one start and with the same action noise each time, so videos of epochs compare) to
+    videos/epoch_<N>.mp4 and, at half size (every other pixel, to keep the event file small), to
+    TensorBoard. The rollout is its own program, compiled at the first video and reused: the
+    training epoch is not traced again. A video that fails to write is a warning, not a failed run."""
+
+    def __init__(self, every: int, cfg, env, run, seeds):
+        from smm_jax import video
+
+        self.every, self.run, self.seeds, self.video = every, run, seeds, video
+        self.rollout = video.SkillRollout(cfg, env)
+        if self.rollout.model is not None:
+            video.open_renderer(self.rollout.model).close()    # no OpenGL here: said before training
+        self.policies = {}
+
+    def peek(self, epoch, ts):
+        """Copies the first seed's policy out of an N-th epoch's state before it is donated."""
+        import jax
+        import jax.numpy as jnp
+
+        if epoch % self.every == 0:
+            first = jnp.copy if len(self.seeds) == 1 else (lambda x: x[0])
+            self.policies[epoch] = jax.tree.map(first, ts.sac.policy)
+
+    def write(self, epoch, env_steps, tb, say):
+        import jax
+        import numpy as np
+
+        policy = self.policies.pop(epoch, None)
+        if policy is None:
+            return
+        small = []
+
+        def keep_small(frames):
+            for f in frames:
+                small.append(f[::2, ::2])
+                yield f
+
+        try:
+            self.run.videos.mkdir(exist_ok=True)
+            episodes = self.rollout(policy, jax.random.key(self.seeds[0]))
+            frames = keep_small(self.video.draw(self.rollout, episodes))
+            self.video.write(self.run.videos / f"epoch_{epoch:06d}", frames, self.rollout.fps)
+            tb.add_video(self.seeds[0], "skills", np.stack(small), env_steps, self.rollout.fps)
+        except Exception as e:
+            say(f"smm-jax: warning: the video of epoch {epoch} failed ({type(e).__name__}: {e})")
 
 
 def _progress_values(host: dict, records: list[dict]) -> dict:

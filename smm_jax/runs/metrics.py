@@ -1,4 +1,4 @@
-"""metrics.jsonl (one line per epoch per seed) and TensorBoard scalars."""
+"""metrics.jsonl (one line per epoch per seed) and TensorBoard scalars (and videos)."""
 from __future__ import annotations
 
 import json
@@ -103,6 +103,19 @@ class TensorBoard:
             if isinstance(v, bool):
                 v = float(v)
             w.add_scalar(k, v, step)
+
+    def add_video(self, seed: int, tag: str, frames, step: int, fps: int) -> None:
+        """``frames`` ((T, H, W, 3) uint8) as an animated GIF image at env step ``step``: the summary
+        tensorboardX's ``add_video`` writes, encoded with imageio and Pillow (add_video's own encoder,
+        moviepy, is not a dependency: it pins an older Pillow)."""
+        from tensorboardX.proto.summary_pb2 import Summary
+
+        from smm_jax.video import gif
+
+        t, h, w, c = np.shape(frames)
+        image = Summary.Image(height=h, width=w, colorspace=c, encoded_image_string=gif(frames, fps))
+        summary = Summary(value=[Summary.Value(tag=tag, image=image)])
+        self.writers[seed]._get_file_writer().add_summary(summary, step)   # as add_video does
 
     def flush(self) -> None:
         for w in self.writers.values():

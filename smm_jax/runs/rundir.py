@@ -14,6 +14,7 @@ CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.jsonl"
 CHECKPOINTS = "checkpoints"
 TB = "tb"
+VIDEOS = "videos"
 
 
 class RunDirError(ValueError):
@@ -93,6 +94,10 @@ class RunDir:
     @property
     def tb(self) -> Path:
         return self.path / TB
+
+    @property
+    def videos(self) -> Path:
+        return self.path / VIDEOS
 
     def __str__(self) -> str:
         return str(self.path)

@@ -199,17 +199,16 @@ def _topdown_frames(rollout, episodes, size):
         xy = np.concatenate([xy, np.zeros_like(xy)], -1)
     n, T = steps.shape
     rows, cols = layout(n)
-    dpi = 100
-    fig, axes = plt.subplots(rows, cols, figsize=(cols * w / dpi, rows * h / dpi), dpi=dpi, squeeze=False)
-    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=1 - 0.12 / rows, wspace=0.05, hspace=0.15)
+    dpi, pad, head = 100, 4, 16       # pixels: around each panel, and above it for its title
+    fig = plt.figure(figsize=(cols * w / dpi, rows * h / dpi), dpi=dpi)
     star = getattr(rollout.env, "star", None)
     artists = []
-    for i, ax in enumerate(axes.flat):
+    for i in range(n):      # each panel at the same place in its tile, as the MuJoCo tiles
+        r, c = divmod(i, cols)
+        ax = fig.add_axes(((c * w + pad) / (cols * w), ((rows - 1 - r) * h + pad) / (rows * h),
+                           (w - 2 * pad) / (cols * w), (h - 2 * pad - head) / (rows * h)))
         ax.set_xticks([])
         ax.set_yticks([])
-        if i >= n:
-            ax.axis("off")
-            continue
         plots.draw_background(ax, star, rollout.grid)
         if star is None and rollout.grid is None:   # no bounds: the episodes' own extent
             lo, hi = np.nanmin(xy, axis=(0, 1)), np.nanmax(xy, axis=(0, 1))

@@ -101,8 +101,8 @@ class Fetch(PipelineEnv):
     DEFAULTS = {"density.kind": "vae", "density.bin_width": 0.05, "smm.reward_scale": 1.0,
                 "density.axes": tuple(range(25)), "smm.disc_axes": tuple(range(25)),
                 "train.num_envs": 8, "train.steps_per_epoch": 400, "train.total_env_steps": 100_000}
-    # videos: a fixed camera on the table, the arm and block in view
-    VIDEO_CAMERA = {"lookat": (1.3, 0.75, 0.45), "distance": 1.6, "azimuth": 150.0, "elevation": -25.0}
+    # videos: a fixed camera on the table, the whole arm and the block in view
+    VIDEO_CAMERA = {"lookat": (1.3, 0.75, 0.55), "distance": 1.9, "azimuth": 135.0, "elevation": -22.0}
 
     def __init__(self, task: str = "explore", reward: str = "released", goal=TEST_GOAL,
                  distance_threshold: float = 0.1, terminate_upon_failure: bool | None = None,

@@ -132,8 +132,8 @@ def open_renderer(model, size=DEFAULT_SIZE):
         renderer = mujoco.Renderer(model, h, w)
     except Exception as e:     # no GL library, no device: mujoco's messages vary by backend
         backend = getattr(getattr(mujoco, "GLContext", None), "__module__", "none").rsplit(".", 1)[-1]
-        raise VideoError(f"MuJoCo cannot render here with its {backend} OpenGL backend "
-                         f"({' '.join(str(e).split())}); {GL_HINT}") from None
+        raise VideoError(f"MuJoCo cannot render here (OpenGL backend {backend}: "
+                         f"{' '.join(str(e).split())}); {GL_HINT}") from None
     # shadow maps and reflections are most of a frame's time in a software renderer (Mesa on a CPU)
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0

@@ -7,8 +7,11 @@ from __future__ import annotations
 import base64
 import json
 import logging
+import os
 import re
 import struct
+import subprocess
+import sys
 import zlib
 
 import imageio.v3 as iio
@@ -69,7 +72,7 @@ def test_written_video_reads_back_with_its_frames_and_size(tmp_path, fmt, monkey
     if fmt == "mp4":
         pytest.importorskip("imageio_ffmpeg")
     else:       # without imageio-ffmpeg the encoder is Pillow's GIF
-        monkeypatch.setitem(__import__("sys").modules, "imageio_ffmpeg", None)
+        monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
         assert video.encoder() == "gif"
     frames = np.zeros((7, 48, 64, 3), np.uint8)
     for t in range(7):
@@ -79,19 +82,6 @@ def test_written_video_reads_back_with_its_frames_and_size(tmp_path, fmt, monkey
     back = _read(path)[..., :3]
     assert back.shape == (7, 48, 64, 3)
     assert np.abs(back.astype(int) - frames).mean() < 8          # lossy (H.264) or palette (GIF), close
-
-
-def test_renderer_without_opengl_is_a_video_error(monkeypatch):
-    import mujoco
-
-    import envs
-
-    def no_gl(*args, **kwargs):
-        raise RuntimeError("an OpenGL platform library has not been loaded")
-
-    monkeypatch.setattr(mujoco, "Renderer", no_gl)
-    with pytest.raises(video.VideoError, match="apt install libegl1 libgl1-mesa-dri"):
-        video.open_renderer(video.mj_model(envs.make("ant_star")))
 
 
 @pytest.fixture(scope="module")
@@ -150,8 +140,8 @@ def test_viewer_page_holds_every_skill_and_the_system(ant_scene):
     skills = _page_skills(page)
     assert list(skills) == ["z = 0", "z = 1"]
     walls = len(env.star.walls())
-    for name, sys in skills.items():
-        assert "torso" in sys["geoms"] and len(sys["geoms"]["world"]) == walls + 1   # walls and floor
+    for system in skills.values():
+        assert "torso" in system["geoms"] and len(system["geoms"]["world"]) == walls + 1   # walls, floor
     # each skill's own poses, up to its end (skill 1 ended at step 2)
     assert [len(s["states"]["x"]) for s in skills.values()] == [3, 2]
     x0 = skills["z = 0"]["states"]["x"][0]["pos"][0][0]
@@ -160,17 +150,21 @@ def test_viewer_page_holds_every_skill_and_the_system(ant_scene):
 
 # --- the command line: bad flags --------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def point_dir(tmp_path_factory):
-    """A point_star run directory with its config and run file only: flags are checked before the
-    checkpoint is read."""
+def _untrained(root, env: str):
+    """A run directory with its config and run file only: the flags, and OpenGL, are checked before
+    a checkpoint is read."""
     from smm_jax import default_config, to_dict
 
-    d = tmp_path_factory.mktemp("runs") / "untrained"
+    d = root / env
     d.mkdir()
-    (d / "config.json").write_text(json.dumps(to_dict(default_config("point_star"))))
-    (d / "run.json").write_text(json.dumps({"seeds": [0], "env": "point_star", "method": "smm"}))
+    (d / "config.json").write_text(json.dumps(to_dict(default_config(env))))
+    (d / "run.json").write_text(json.dumps({"seeds": [0], "env": env, "method": "smm"}))
     return d
+
+
+@pytest.fixture(scope="module")
+def point_dir(tmp_path_factory):
+    return _untrained(tmp_path_factory.mktemp("runs"), "point_star")
 
 
 @pytest.mark.parametrize("flags, says", [
@@ -187,6 +181,19 @@ def test_bad_video_flags_are_one_line_errors_before_any_rollout(point_dir, flags
     assert cli.main(["eval", str(point_dir), *flags]) == cli.EXIT_USAGE
     assert says in _error_line(capsys)
     assert sorted(p.name for p in point_dir.iterdir()) == ["config.json", "run.json"]
+
+
+def test_no_opengl_for_mujoco_is_one_line_saying_what_to_install(tmp_path):
+    """MuJoCo with its OpenGL off (as where EGL is missing): `eval --video` of an Ant run says so in
+    one line, exit 2, before anything rolls out."""
+    run = _untrained(tmp_path, "ant_star")
+    env = dict(os.environ, MUJOCO_GL="disable", PYTHONPATH=os.pathsep.join(sys.path))
+    p = subprocess.run([sys.executable, "-m", "smm_jax.cli", "eval", str(run), "--video"], env=env,
+                       capture_output=True, text=True, timeout=300)
+    err = p.stderr.strip().splitlines()
+    assert p.returncode == cli.EXIT_USAGE and len(err) == 1, p.stderr
+    assert err[0].startswith("smm-jax: error: MuJoCo cannot render here") and "apt install libegl1" in err[0]
+    assert sorted(x.name for x in run.iterdir()) == ["config.json", "run.json"]
 
 
 def test_video_every_below_one_is_a_one_line_error(tmp_path, capsys):
@@ -283,7 +290,7 @@ def test_eval_video_and_html_of_a_trained_ant_star_run(tmp_path, capsys):
         assert all(map(_drawn, _tiles(f, 2, 2)))      # MuJoCo drew the Ant and the maze in each tile
     skills = _page_skills((out / "viewer.html").read_text())
     assert list(skills) == [f"z = {k}" for k in range(4)]
-    for sys in skills.values():
-        assert "torso" in sys["geoms"] and 1 <= len(sys["states"]["x"]) <= 20
+    for system in skills.values():
+        assert "torso" in system["geoms"] and 1 <= len(system["states"]["x"]) <= 20
     last = [np.array(s["states"]["x"][-1]["pos"]) for s in skills.values()]
     assert all(np.abs(a - b).max() > 1e-3 for i, a in enumerate(last) for b in last[i + 1:])

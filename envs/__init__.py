@@ -28,12 +28,15 @@ import importlib
 import inspect
 import io
 import os
+import sys
 import warnings
 
 # MuJoCo picks its OpenGL backend when it is first imported (here): headless EGL for the videos'
 # offscreen renderer, unless the user chose one. mujoco catches a backend that fails to load, so a
-# machine without EGL still imports and trains; only rendering fails (smm_jax.video says why).
-os.environ.setdefault("MUJOCO_GL", "egl")
+# machine without EGL still imports and trains; only rendering fails (smm_jax.video says why). EGL is
+# Linux's: mujoco rejects the name elsewhere (macOS has cgl, Windows wgl), so there it stays unset.
+if sys.platform.startswith("linux"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 # mujoco.mjx prints "Failed to import warp" to stdout when the optional warp backend is absent;
 # MJX's JAX backend, which we use, does not need it, so keep it out of the CLI's output.
 with contextlib.redirect_stdout(io.StringIO()):

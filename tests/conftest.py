@@ -22,13 +22,14 @@ os.environ["XLA_FLAGS"] = _flags
 # Test files by their cost, heaviest first. pytest-xdist's loadfile gives whole files to its two
 # workers in this order (pyproject: --no-loadscope-reorder; its default order is by number of
 # tests, which queued the heaviest files last), so the small files fill the gaps at the end instead
-# of a heavy one starting last. A file not listed here runs first.
-HEAVIEST_FIRST = ("test_experiments.py", "test_fetch.py", "test_fetch_table.py",
-                  "test_point_star_learning.py", "test_point_star.py",
-                  "test_train.py", "test_env_spec.py", "test_cli.py", "test_bonus.py", "test_ant_star.py",
-                  "test_parallel.py", "test_envs.py", "test_sac.py", "test_checkpoint.py")
+# of a heavy one starting last. A file not listed here is light and runs after them.
+HEAVIEST_FIRST = ("test_train.py", "test_env_spec.py", "test_cli.py", "test_point_star.py", "test_fetch.py",
+                  "test_fetch_table.py", "test_bonus.py", "test_ant_star.py", "test_envs.py",
+                  "test_density.py", "test_star.py", "test_acting.py", "test_video.py", "test_sac.py",
+                  "test_adapt.py", "test_hall_chance.py", "test_optim.py", "test_networks.py",
+                  "test_checkpoint.py")
 
 
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(HEAVIEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, -1))   # stable: a file's own order is kept
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable: a file's own order is kept

@@ -12,8 +12,8 @@ per-episode difference. Also the solver's iterations per physics step (mean, max
 
     python -m benchmarks.fetch_solver --n 16 --variants base=20,20,1e-8 tol=20,20,1e-5 it4=4,4,1e-8
 
-A variant is NAME=ITERATIONS,LS_ITERATIONS,TOLERANCE (the env options ``iterations``,
-``ls_iterations``, ``tolerance``).
+A variant is NAME=ITERATIONS,LS_ITERATIONS,TOLERANCE[,MAX_CONTACT_POINTS] (the env options
+``iterations``, ``ls_iterations``, ``tolerance``, ``max_contact_points``).
 """
 from __future__ import annotations
 
@@ -107,8 +107,9 @@ def speed_program(env, n):
 
 def parse_variant(text):
     name, _, vals = text.partition("=")
-    it, ls, tol = vals.split(",")
-    return name, {"iterations": int(it), "ls_iterations": int(ls), "tolerance": float(tol)}
+    it, ls, tol, *mcp = vals.split(",")
+    kw = {"iterations": int(it), "ls_iterations": int(ls), "tolerance": float(tol)}
+    return name, dict(kw, max_contact_points=int(mcp[0])) if mcp else kw
 
 
 def main(argv=None):
@@ -164,7 +165,8 @@ def main(argv=None):
     c = res["c"]
 
     def one(k, v):
-        return (f"{k} ({v['iterations']}/{v['ls_iterations']}, tol {v['tolerance']:g}) "
+        mcp = f", {v['max_contact_points']} contacts" if "max_contact_points" in v else ""
+        return (f"{k} ({v['iterations']}/{v['ls_iterations']}, tol {v['tolerance']:g}{mcp}) "
                 f"{v['steps_per_s']:.0f} steps/s {v['speedup']:.2f}x, push {v['push_err_mm']:.1f} mm, "
                 f"lift {v['lift_err_mm']:.1f} mm off C, random disp mean {v['random_disp_mean']:.3f} m, "
                 f"final block {v['random_final_err_max_mm']:.1f} mm off C at most")

@@ -100,7 +100,8 @@ class Fetch(PipelineEnv):
     def __init__(self, task: str = "explore", reward: str = "released", goal=TEST_GOAL,
                  distance_threshold: float = 0.1, terminate_upon_failure: bool | None = None,
                  init_object_pos: str = "center", episode_length: int = 50, n_frames: int = N_SUBSTEPS,
-                 iterations: int = 20, ls_iterations: int = 20, tolerance: float = 1e-8):
+                 iterations: int = 20, ls_iterations: int = 20, tolerance: float = 1e-8,
+                 max_contact_points: int | None = None):
         c = _envs.check
         c(NAME, "task", task in TASKS, "one of " + ", ".join(TASKS))
         c(NAME, "reward", reward in REWARDS, "one of " + ", ".join(REWARDS))
@@ -117,8 +118,10 @@ class Fetch(PipelineEnv):
         c(NAME, "iterations", _is_int(iterations, 1), "an integer >= 1")
         c(NAME, "ls_iterations", _is_int(ls_iterations, 1), "an integer >= 1")
         c(NAME, "tolerance", _is_num(tolerance) and tolerance > 0, "a positive number")
+        c(NAME, "max_contact_points", max_contact_points is None or _is_int(max_contact_points, 1),
+          "null (every contact) or an integer >= 1")
         cpu_flag_for_plain_jit()      # before the first jax op below starts the backends
-        self.spec = fetch_spec(iterations, ls_iterations, tolerance)
+        self.spec = fetch_spec(iterations, ls_iterations, tolerance, max_contact_points)
         mj = self.spec.compile()
         self._ids(mj)
         self._start = self._start_state(mj, n_frames)

@@ -12,8 +12,10 @@ takes it and runs it fast; the arm keeps its real kinematics and inertias (every
     remain are the model's;
   * the solver's ``iterations`` / ``ls_iterations`` (the model: Newton 100 / 50) are options, 20 / 20 by
     default, and its ``tolerance`` (the model's 1e-8) an option too (under ``vmap`` the solver runs until
-    every env has converged or the cap is reached). Known issue: under ``vmap`` the resting block
-    creeps by millimetres on the table over an episode (float32; unbatched it holds, as in MuJoCo C),
+    every env has converged or the cap is reached); ``max_contact_points`` (MJX's numeric of that
+    name, unset by default: every contact the colliding pairs make) caps the contacts. Known issue:
+    under ``vmap`` the resting block creeps by millimetres on the table over an episode (float32;
+    unbatched it holds, as in MuJoCo C),
     and the gripper sags by millimetres in MJX (not in C); cause open, numbers in docs/protocol.md
     (Fetch section);
   * nothing else: the mocap weld, the fingers' position servos (kp 30000, ctrlrange 0..0.2), the
@@ -83,7 +85,8 @@ def model_path() -> str:
     return path
 
 
-def fetch_spec(iterations: int = 20, ls_iterations: int = 20, tolerance: float = 1e-8) -> mujoco.MjSpec:
+def fetch_spec(iterations: int = 20, ls_iterations: int = 20, tolerance: float = 1e-8,
+               max_contact_points: int | None = None) -> mujoco.MjSpec:
     """gym's pick-and-place model, MJX-ready (see the module docstring for the edits)."""
     spec = mujoco.MjSpec.from_file(model_path())
     for g in spec.geoms:
@@ -94,6 +97,8 @@ def fetch_spec(iterations: int = 20, ls_iterations: int = 20, tolerance: float =
     spec.option.iterations = iterations
     spec.option.ls_iterations = ls_iterations
     spec.option.tolerance = tolerance
+    if max_contact_points is not None:   # MJX keeps the deepest this many per contact kind (condim)
+        spec.add_numeric(name="max_contact_points", data=[max_contact_points])
     return spec
 
 

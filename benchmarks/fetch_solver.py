@@ -52,7 +52,7 @@ def script(kind, grip, block, t):
 
 def run_c(env, actions=None, kind=None):
     """Block positions (T + 1, 3) of one episode in MuJoCo C (float64) with the model's own solver."""
-    spec = fetch_model.fetch_spec(100, 50, 1e-8)
+    spec = fetch_model.fetch_spec(100, 50, 1e-8, None)
     mj = spec.compile()
     mj.eq_data[0, :7] = [0, 0, 0, 0, 0, 0, 1]     # gym's reset_mocap_welds, as the env's start state
     d = mujoco.MjData(mj)

@@ -100,8 +100,8 @@ class Fetch(PipelineEnv):
     def __init__(self, task: str = "explore", reward: str = "released", goal=TEST_GOAL,
                  distance_threshold: float = 0.1, terminate_upon_failure: bool | None = None,
                  init_object_pos: str = "center", episode_length: int = 50, n_frames: int = N_SUBSTEPS,
-                 iterations: int = 20, ls_iterations: int = 20, tolerance: float = 1e-8,
-                 max_contact_points: int | None = None):
+                 iterations: int = 10, ls_iterations: int = 10, tolerance: float = 1e-8,
+                 max_contact_points: int | None = 4):
         c = _envs.check
         c(NAME, "task", task in TASKS, "one of " + ", ".join(TASKS))
         c(NAME, "reward", reward in REWARDS, "one of " + ", ".join(REWARDS))

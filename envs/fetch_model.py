@@ -10,10 +10,12 @@ takes it and runs it fast; the arm keeps its real kinematics and inertias (every
     model as it ships: it has no plane-mesh collision with a margin, and mesh-mesh collisions would be
     slow anyway. The geoms keep their own friction / condim / solref / solimp, so the contacts that
     remain are the model's;
-  * the solver's ``iterations`` / ``ls_iterations`` (the model: Newton 100 / 50) are options, 20 / 20 by
+  * the solver's ``iterations`` / ``ls_iterations`` (the model: Newton 100 / 50) are options, 10 / 10 by
     default, and its ``tolerance`` (the model's 1e-8) an option too (under ``vmap`` the solver runs until
     every env has converged or the cap is reached); ``max_contact_points`` (MJX's numeric of that
-    name, unset by default: every contact the colliding pairs make) caps the contacts. Known issue:
+    name; MuJoCo C ignores it) keeps the 4 deepest contacts of each contact kind by default (the
+    fingers' and the block's), null every contact the pairs make. Both defaults are measured against
+    MuJoCo C with the model's own solver (``benchmarks/fetch_solver.py``, docs/protocol.md). Known issue:
     under ``vmap`` the resting block creeps by millimetres on the table over an episode (float32;
     unbatched it holds, as in MuJoCo C),
     and the gripper sags by millimetres in MJX (not in C); cause open, numbers in docs/protocol.md
@@ -85,8 +87,8 @@ def model_path() -> str:
     return path
 
 
-def fetch_spec(iterations: int = 20, ls_iterations: int = 20, tolerance: float = 1e-8,
-               max_contact_points: int | None = None) -> mujoco.MjSpec:
+def fetch_spec(iterations: int = 10, ls_iterations: int = 10, tolerance: float = 1e-8,
+               max_contact_points: int | None = 4) -> mujoco.MjSpec:
     """gym's pick-and-place model, MJX-ready (see the module docstring for the edits)."""
     spec = mujoco.MjSpec.from_file(model_path())
     for g in spec.geoms:

@@ -60,7 +60,8 @@ cfg = override(default_config("point_star", spec["method"]), spec["set"])
 train = make_train(cfg)
 t0 = time.perf_counter()
 if spec["seeds"]:
-    ts = jax.block_until_ready(jax.jit(jax.vmap(train.init))(jax.random.split(jax.random.key(0), spec["seeds"])))
+    ts = jax.block_until_ready(
+        jax.jit(jax.vmap(train.init))(jax.random.split(jax.random.key(0), spec["seeds"])))
     t1 = time.perf_counter()
     epoch = jax.jit(vmap_epoch(train.epoch)).lower(ts).compile()
 else:
@@ -175,7 +176,8 @@ def main(argv=None):
               flush=True)
         parts.append(f"{run['commit']} "
                      f"{run['best_env_steps_per_s_per_seed']:.0f}/{run['median_env_steps_per_s_per_seed']:.0f}"
-                     + (f" ({run['best_vs_base']:.3f}x/{run['median_vs_base']:.3f}x)" if run is not res["trees"][0] else "")
+                     + (f" ({run['best_vs_base']:.3f}x/{run['median_vs_base']:.3f}x)"
+                        if run is not res["trees"][0] else "")
                      + f" compile {r['compile_s']:.1f} s")
     overrides = ", --set " + " ".join(a.set) if a.set else ""
     summary = (f"preset {a.preset} ({method}{overrides}), {a.seeds or 1} seed(s), {a.rounds} interleaved "

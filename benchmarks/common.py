@@ -22,7 +22,8 @@ HERE = Path(__file__).resolve().parent
 def machine() -> str:
     dev = jax.devices()[0]
     kind = getattr(dev, "device_kind", dev.platform)
-    return f"{platform.node() or 'host'}: {os.cpu_count()} cpu cores, jax {jax.__version__} on {dev.platform} ({kind})"
+    return (f"{platform.node() or 'host'}: {os.cpu_count()} cpu cores, "
+            f"jax {jax.__version__} on {dev.platform} ({kind})")
 
 
 def timed(fn, *args, repeats: int = 3):

@@ -90,7 +90,8 @@ def main(argv=None):
                   flush=True)
     if a.no_record:
         return results
-    nums = "; ".join(f"{name}: " + ", ".join(f"N={r['n']} {r['steps_per_s']:.0f} ({r['compile_s']:.0f}s)" for r in rs)
+    nums = "; ".join(f"{name}: " + ", ".join(f"N={r['n']} {r['steps_per_s']:.0f} ({r['compile_s']:.0f}s)"
+                                             for r in rs)
                      for name, rs in results.items())
     how = f"plain jax.jit, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; " if a.plain_jit else ""
     out = record("env_throughput", results, how + "steps/s at each N (compile s): " + nums)

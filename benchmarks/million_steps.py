@@ -83,6 +83,7 @@ def main(argv=None):
            "env_steps_per_s_per_seed": steps_per_s, "env_steps_per_s_total": steps_per_s * args.seeds,
            "updates_per_s_total": steps_per_s * args.seeds, "projected_total_s": projected,
            "goal_hits_last_epoch": jax.device_get(m["goal_hits"]).tolist()}
+    ran = "ran to the end" if done == train.num_epochs else f"{done} of {train.num_epochs} epochs run"
     summary = (f"point_star SMM K=4, {args.seeds} seeds x {train.num_epochs * spe:,} env steps, 1 update/env "
                "step, "
                f"N={n}, {args.hidden}x{args.hidden}, replay {args.capacity:,}: {steps_per_s:.0f} env steps/s "
@@ -93,7 +94,7 @@ def main(argv=None):
                f"{split['compile_s']:.1f}, first epoch {split['first_epoch_s']:.1f}), projected "
                f"{projected:.0f} s for "
                "the whole run "
-               f"({'ran to the end' if done == train.num_epochs else f'{done} of {train.num_epochs} epochs run'})")
+               f"({ran})")
     print(summary)
     if not args.no_record:
         record("million_steps", res, summary)

@@ -91,7 +91,8 @@ def run_brax(env, episode_length, a):
     train_sps = [m["training/sps"] for _, _, m in stamps[1:]]   # stamps[0]: initial eval, step 0
     steady_sps = max(train_sps[1:])
     epoch_s = a.steps_per_epoch / steady_sps
-    evals = [(stamps[i + 1][0] - stamps[i][0]) - a.steps_per_epoch / train_sps[i] for i in range(1, len(train_sps))]
+    evals = [(stamps[i + 1][0] - stamps[i][0]) - a.steps_per_epoch / train_sps[i]
+             for i in range(1, len(train_sps))]
     eval_s = min(evals)
     setup = (stamps[1][0] - t0) - epoch_s - eval_s
     return {"env_steps_per_s": steady_sps, "updates_per_s": steady_sps / a.num_envs * a.updates_per_step,
@@ -151,7 +152,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--only", nargs="+", default=["brax_sac", "smm_jax_sac", "smm_jax_smm_k4"])
     p.add_argument("--rounds", type=int, default=1,
                    help="repeat the runs, every other round in reverse order; each round's ratios use that "
-                        "round's brax run (the machine drifts over minutes), and the median ratio is reported")
+                        "round's brax run (the machine drifts over minutes), and the median ratio is "
+                        "reported")
     add_record_option(p)
     return p
 

@@ -79,7 +79,8 @@ def main(argv=None):
         vs = f" = {median / rel:.2f}x released {rel:.0f}" if rel else ""
         print(f"{run['commit']:>16s} {name:14s} best {best:6.1f} median {median:6.1f} updates/s{vs}",
               flush=True)
-        parts.append(f"{run['commit']} {name} {best:.0f}/{median:.0f}" + (f" ({median / rel:.2f}x)" if rel else ""))
+        parts.append(f"{run['commit']} {name} {best:.0f}/{median:.0f}"
+                     + (f" ({median / rel:.2f}x)" if rel else ""))
     summary = (f"point_star, 1 update/env step (N=8), batch 128, 300x300 SAC v1 and d, K=4, {a.rounds} "
                "interleaved "
                f"rounds of {spe} updates, 1-min load {load[0]:.1f} before / {load[1]:.1f} after the rounds, "

@@ -68,7 +68,8 @@ def parse_args(name: str, doc: str, argv: Sequence[str] | None, default_seeds: M
         args.out = RESULTS if args.scale == "paper" else RESULTS / "smoke"
     args.parser = p
     args.name = name
-    args.command = "python -m " + shlex.join([f"experiments.{name}"] + list(sys.argv[1:] if argv is None else argv))
+    args.command = "python -m " + shlex.join(
+        [f"experiments.{name}"] + list(sys.argv[1:] if argv is None else argv))
     args.out.mkdir(parents=True, exist_ok=True)
     return args
 

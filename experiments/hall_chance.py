@@ -74,7 +74,8 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.episodes < 1 or args.steps < 1 or any(x <= 0 for x in args.at):
         p.error("--episodes and --steps must be >= 1 and hall lengths > 0")
-    command = "python -m " + shlex.join(["experiments.hall_chance"] + list(sys.argv[1:] if argv is None else argv))
+    command = "python -m " + shlex.join(
+        ["experiments.hall_chance"] + list(sys.argv[1:] if argv is None else argv))
     t0 = time.perf_counter()
     actions = jax.random.uniform(jax.random.PRNGKey(args.seed), (args.episodes, args.steps, 2),
                                  minval=-1.0, maxval=1.0)

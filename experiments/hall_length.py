@@ -125,7 +125,8 @@ def main(argv=None):
         f"{base.train.eval_episodes} evaluation episodes of the mixture after an epoch (z ~ p(z), "
         f"{'sampled' if base.train.eval_actions == 'sample' else 'mean'} actions, as the released code's "
         "evaluation). Baselines (SAC + coeff x bonus): "
-        + ", ".join(f"{n} coeff {METHOD_DEFAULTS[n]['bonus.coeff']:g}" for n in ("count", "pseudocount", "icm"))
+        + ", ".join(f"{n} coeff {METHOD_DEFAULTS[n]['bonus.coeff']:g}"
+                    for n in ("count", "pseudocount", "icm"))
         + " (count: 1/sqrt(N(s)) from the visitation histogram; pseudocount: from the VAE's "
         "prediction gain; ICM: forward-model error).")
     return time_to_goal_sweep(args, rep, base, xs, epochs, GROUPS,

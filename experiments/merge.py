@@ -90,7 +90,8 @@ def paired_table(results: dict, xs, xname: str, budget: int, pairs) -> list[str]
     for a, b in pairs:
         for m in (a, b):
             if m not in results:
-                raise MergeError(f"--paired: no method {m!r}; the tables have {', '.join(map(repr, results))}")
+                raise MergeError(f"--paired: no method {m!r}; "
+                                 f"the tables have {', '.join(map(repr, results))}")
     rows = []
     for a, b in pairs:
         for x in xs:

@@ -33,8 +33,9 @@ RUNS = {   # name: (env, method, overrides)
     "point_pseudocount_vae": ("point_star", "pseudocount", {}),
     "point_pseudocount_hist": ("point_star", "pseudocount", {"density.kind": "histogram"}),
     "point_icm": ("point_star", "icm", {}),
-    "point_smm_vae_twinq": ("point_star", "smm", {"density.kind": "vae", "sac.variant": "twin_q",
-                                                  "sac.learn_alpha": True, "train.warmup_actions": "uniform"}),
+    "point_smm_vae_twinq": ("point_star", "smm", {"density.kind": "vae",
+                                                  "sac.variant": "twin_q", "sac.learn_alpha": True,
+                                                  "train.warmup_actions": "uniform"}),
     "two_state_smm": ("two_state", "smm", {}),
     "bandit_smm": ("bandit", "smm", {}),
 }

@@ -61,7 +61,8 @@ def _policy(push_skill):
 
 
 def _trained(push_skill, snapshots=None, count=None):
-    """A trained state's stand-in; ``snapshots`` in ring slot order, ``count`` taken so far (default: one each)."""
+    """A trained state's stand-in; ``snapshots`` in ring slot order, ``count`` taken so far (default:
+    one each)."""
     policy = _policy(push_skill)
     if snapshots is None:
         return SimpleNamespace(sac=SimpleNamespace(policy=policy), history=None,

@@ -215,7 +215,8 @@ def test_nonfinite_loss_names_last_good_checkpoint(tmp_path, capsys):
     rc = cli.main(["train", *TINY, "--out", str(out), "--no-plot"], hooks=_nan_at(3))
     err = capsys.readouterr().err
     assert rc == cli.EXIT_NONFINITE
-    assert f"epoch 3/{_epochs()}" in err and "critic_loss" in err and str(out / "checkpoints" / "epoch_000002") in err
+    assert (f"epoch 3/{_epochs()}" in err and "critic_loss" in err
+            and str(out / "checkpoints" / "epoch_000002") in err)
     assert [p.name for p in (out / "checkpoints").iterdir()] == ["epoch_000002"]
 
 

@@ -23,7 +23,8 @@ def test_override_parses_checks_and_suggests():
     with pytest.raises(ConfigError, match="method must be one of"):
         default_config("two_state", method="ppo")
     assert from_dict(to_dict(cfg)) == cfg
-    assert "train.updates_per_env_step" in keys(cfg) and "env.start_state" in keys(cfg, envs.options("two_state"))
+    assert ("train.updates_per_env_step" in keys(cfg)
+            and "env.start_state" in keys(cfg, envs.options("two_state")))
 
 
 def test_stack_rejects_static_fields():
@@ -95,8 +96,10 @@ sys.meta_path.insert(0, Block())
 # the package's __init__ imports envs (and the trainer) for the API; its config modules do not
 pkg = types.ModuleType("smm_jax"); pkg.__path__ = [{str(root / "smm_jax")!r}]; sys.modules["smm_jax"] = pkg
 from smm_jax import config, validate
-cfg = config.override(config.Config(), {{"smm.num_skills": "3", "env.hall_length": "20", "env.name": "point_star"}})
-assert cfg.smm.num_skills == 3 and cfg.env.kwargs() == {{}}, cfg.env   # env.name starts the env's options afresh
+cfg = config.override(config.Config(),
+                      {{"smm.num_skills": "3", "env.hall_length": "20", "env.name": "point_star"}})
+# env.name starts the env's options afresh
+assert cfg.smm.num_skills == 3 and cfg.env.kwargs() == {{}}, cfg.env
 cfg = config.override(cfg, {{"env.hall_length": "20"}})
 assert cfg.env.kwargs() == {{"hall_length": 20}}, cfg.env
 validate.validate(cfg)

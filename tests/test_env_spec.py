@@ -39,8 +39,8 @@ def test_brax_registry_names_options_and_near_misses():
     with pytest.raises(envs.EnvError, match="unknown option 'episode_lenght'.*did you mean 'episode_length'"):
         envs.make("brax:inverted_pendulum", episode_lenght=5)
     cfg = default_config("brax:hopper", method="sac")
-    assert override(cfg,
-                    {"env.terminate_when_unhealthy": False}).env.kwargs() == {"terminate_when_unhealthy": False}
+    assert (override(cfg, {"env.terminate_when_unhealthy": False}).env.kwargs()
+            == {"terminate_when_unhealthy": False})
 
 
 def test_our_envs_declare_everything_and_stock_brax_envs_take_it_from_the_config(pendulum):
@@ -82,7 +82,8 @@ def test_a_stock_brax_env_without_an_episode_length_runs_brax_default_and_says_s
     assert said == ["InvertedPendulum declares no episode length: using brax's training default, 1000 steps "
                     "(set env.episode_length to change it)"]
     assert spec_of(override(cfg, {"env.episode_length": 30}), pendulum).episode_length == 30
-    assert envs.brax_episode_length(pendulum) == 1000 and envs.brax_episode_length(envs.make("two_state")) is None
+    assert (envs.brax_episode_length(pendulum) == 1000
+            and envs.brax_episode_length(envs.make("two_state")) is None)
 
 
 def test_an_env_that_is_not_brax_and_declares_no_episode_length_is_one_line():

@@ -63,7 +63,8 @@ def test_reset_without_forward_steps_as_brax_init(name):     # point_star: its M
 
     # one compiled step program for both starts (the two resets' states have one structure)
     steps = jax.jit(lambda s0, acts: jax.lax.scan(lambda s, a: (jax.vmap(env.step)(s, a), None), s0, acts)[0])
-    ours0, brax0 = reset_with(env.pipeline_init), reset_with(lambda *a, **k: PipelineEnv.pipeline_init(env, *a, **k))
+    ours0, brax0 = (reset_with(env.pipeline_init),
+                    reset_with(lambda *a, **k: PipelineEnv.pipeline_init(env, *a, **k)))
     ours, brax = steps(ours0, acts), steps(brax0, acts)
     assert jax.tree.structure(ours0) == jax.tree.structure(brax0)
     for a, b in [(ours0.obs, brax0.obs), (ours0.pipeline_state.x.pos, brax0.pipeline_state.x.pos),

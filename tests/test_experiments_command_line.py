@@ -49,7 +49,8 @@ def test_set_overrides_the_base_config_and_names_a_bad_key(tmp_path, capsys):
     assert got.sac.init_alpha == 0.1 and dict(got.env.options)["hall_length"] == 7.0
     with pytest.raises(SystemExit):
         command_line.with_sets(args("--set", "sac.init_alpa=0.1"), cfg)
-    assert "--set: unknown config key 'sac.init_alpa'; did you mean 'sac.init_alpha'?" in capsys.readouterr().err
+    assert ("--set: unknown config key 'sac.init_alpa'; did you mean 'sac.init_alpha'?"
+            in capsys.readouterr().err)
     with pytest.raises(SystemExit):
         args("--set", "sac.init_alpha")
     assert "expected key=value" in capsys.readouterr().err

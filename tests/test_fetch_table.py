@@ -153,7 +153,8 @@ def test_fig2c_finetuning_has_its_own_reward_scale_and_updates(capsys):
     assert cfg.smm.reward_scale == 0.1 and ft.smm.reward_scale == fetch_goals.FINETUNE_REWARD_SCALE == 1.0
     assert ft.env.kwargs()["task"] == "goal" and ft.smm.state_entropy_coeff == 0.0
     assert fetch_goals.finetune_config(cfg, episodes=2, reward_scale=3.0).smm.reward_scale == 3.0
-    assert ft.train.updates_per_env_step == 1 and fetch_goals.finetune_config(cfg, 2, updates=0).train.updates_per_env_step == 0
+    assert (ft.train.updates_per_env_step == 1
+            and fetch_goals.finetune_config(cfg, 2, updates=0).train.updates_per_env_step == 0)
     with pytest.raises(SystemExit):
         fetch_goals.main(["--scale", "smoke", "--finetune-reward-scale", "0"])
     assert "--finetune-reward-scale must be > 0; got 0" in capsys.readouterr().err

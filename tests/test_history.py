@@ -62,7 +62,8 @@ def test_slot_draws_follow_their_distribution(sampling, count, size, expect):
 
 def _actors(count, prob, sampling="uniform", size=4):
     keys = jax.random.split(jax.random.key(1), KEYS)
-    return np.asarray(jax.jit(jax.vmap(lambda k: history.draw_actor(k, count, size, N, prob, sampling)))(keys))
+    return np.asarray(
+        jax.jit(jax.vmap(lambda k: history.draw_actor(k, count, size, N, prob, sampling)))(keys))
 
 
 def test_the_acting_policy_is_a_snapshot_with_probability_prob_once_one_is_filled():

@@ -11,7 +11,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from smm_jax.networks import CRITIC_LAST, LOG_STD_MAX, LOG_STD_MIN, MLP, POLICY_LAST, Policy, QEnsemble, sample_action
+from smm_jax.networks import (CRITIC_LAST, LOG_STD_MAX, LOG_STD_MIN, MLP, POLICY_LAST, Policy, QEnsemble,
+                              sample_action)
 
 IN, HIDDEN = 32, (64, 256)     # first layer: fan-in 32 would give 1/sqrt(32), the output width 1/8
 

@@ -34,7 +34,8 @@ SCRIPT = textwrap.dedent('''
     # 3 epochs of training grow that rounding to ~1e-5 (seen: action_entropy, rel. 1.3e-5). A wrong
     # key or shard would differ at O(1).
     for k in m:
-        np.testing.assert_allclose(np.asarray(m[k], float), np.asarray(m1[k], float), rtol=1e-4, atol=1e-5, err_msg=k)
+        np.testing.assert_allclose(np.asarray(m[k], float), np.asarray(m1[k], float), rtol=1e-4, atol=1e-5,
+                                   err_msg=k)
     print("sharded == single device over", len(jax.devices()), "devices")
 ''')
 

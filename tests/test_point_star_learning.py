@@ -20,8 +20,8 @@ POINT_STAR_SHORT = {"train.total_env_steps": 20_000, "sac.hidden": (64, 64), "sm
 def point_star_runs():
     env = envs.make("point_star")
     keys = jax.random.split(jax.random.key(0), 3)
-    return {method: jax.jit(jax.vmap(make_train(override(default_config("point_star", method), POINT_STAR_SHORT),
-                                                env)))(keys)
+    return {method: jax.jit(jax.vmap(
+                make_train(override(default_config("point_star", method), POINT_STAR_SHORT), env)))(keys)
             for method in ("smm", "sac")}
 
 

@@ -75,7 +75,8 @@ def test_star_released_layout(n):
     xy = jnp.asarray(np.stack([11.45 * u[0], 11.55 * u[0], 2.05 * u[0] + 0.45 * v[0],
                                3.0 * u[0] + 0.6 * v[0]]))
     np.testing.assert_array_equal(np.asarray(s.free(xy)), [True, False, True, False])
-    assert int(s.goal_index(jnp.asarray(11.05 * u[1]))) == 1 and int(s.goal_index(jnp.asarray(10.95 * u[1]))) == -1
+    assert (int(s.goal_index(jnp.asarray(11.05 * u[1]))) == 1
+            and int(s.goal_index(jnp.asarray(10.95 * u[1]))) == -1)
     with pytest.raises(envs.EnvError, match="'layout' must be 'released' or 'inscribed'"):
         Star(layout="rlkit")
 

@@ -9,10 +9,10 @@
 #   NAMES=fetch_goals ARGS="--groups 'SMM K=4'" bash experiments/run_all_gpu.sh   (options for every script)
 #
 # They run one after another, each alone on the GPU: processes sharing one GPU take turns on it, so
-# runs started together finish no sooner than in a row, and each may miss its device call's limit. Each has a time limit (LIMIT, default 540 s; one script per device
-# call at paper scale); every script rewrites its table after each program, so a figure cut off by
-# its limit keeps what it measured, marked PARTIAL. Logs go next to the tables. Python: $PYTHON
-# (default: python).
+# runs started together finish no sooner than in a row. Each has a time limit (LIMIT, default 540 s:
+# at paper scale, one script per call of a 10-minute limit); every script rewrites its table after
+# each program, so a figure cut off by its limit keeps what it measured, marked PARTIAL. Logs go
+# next to the tables. Python: $PYTHON (default: python).
 set -u
 cd "$(dirname "$0")/.."
 OUT_DIR="${1:-${OUT:-experiments/results}}"

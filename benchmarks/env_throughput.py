@@ -43,9 +43,9 @@ def build(spec):
     return envs.make(name, **kw)
 
 
-def measure(env, n, steps, repeats, plain=False):
-    """Raw env steps/s of ``n`` vmapped envs over a jitted scan of ``steps`` steps (no auto-reset);
-    ``plain``: a plain ``jax.jit`` as brax code writes it, without the env's compiler options."""
+def random_rollout(env, n, steps):
+    """``run(key) -> obs``: ``n`` vmapped envs reset, then ``steps`` steps of uniform random actions
+    as one scan (no auto-reset), to be jitted."""
     def run(key):
         s = jax.vmap(env.reset)(jax.random.split(key, n))
 
@@ -57,6 +57,13 @@ def measure(env, n, steps, repeats, plain=False):
             return (s, k), ()
         (s, _), _ = jax.lax.scan(body, (s, key), jnp.arange(steps))
         return s.obs
+    return run
+
+
+def measure(env, n, steps, repeats, plain=False):
+    """Raw env steps/s of ``n`` vmapped envs over a jitted scan of ``steps`` steps (no auto-reset);
+    ``plain``: a plain ``jax.jit`` as brax code writes it, without the env's compiler options."""
+    run = random_rollout(env, n, steps)
     opts = None if plain else getattr(env, "compiler_options", None)   # the env's, as the trainer uses
     compile_s, best, _ = timed(jax.jit(run, compiler_options=opts), jax.random.PRNGKey(0), repeats=repeats)
     return {"n": n, "steps": steps, "steps_per_s": n * steps / best, "run_s": best, "compile_s": compile_s}

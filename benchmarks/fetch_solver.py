@@ -28,8 +28,10 @@ import numpy as np
 import envs
 from envs import fetch_model
 from benchmarks.common import add_record_option, record
+from benchmarks.env_throughput import random_rollout
 
 T = 50
+SPEED_STEPS = 25   # env steps per timed rollout
 
 
 def script(kind, grip, block, t):
@@ -50,11 +52,15 @@ def script(kind, grip, block, t):
     return xp.concatenate([move, xp.reshape(grip_cmd, (1,)) * xp.ones(1)])
 
 
-def run_c(env, actions=None, kind=None):
-    """Block positions (T + 1, 3) of one episode in MuJoCo C (float64) with the model's own solver."""
-    spec = fetch_model.fetch_spec(100, 50, 1e-8, None)
-    mj = spec.compile()
+def reference_model():
+    """MuJoCo C's model: the same edits, the model's own solver (Newton 100 / 50, every contact)."""
+    mj = fetch_model.fetch_spec(100, 50, 1e-8, None).compile()
     mj.eq_data[0, :7] = [0, 0, 0, 0, 0, 0, 1]     # gym's reset_mocap_welds, as the env's start state
+    return mj
+
+
+def run_c(env, mj, actions=None, kind=None):
+    """Block positions (T + 1, 3) of one episode in MuJoCo C (float64) on ``reference_model()``."""
     d = mujoco.MjData(mj)
     for k, v in env._start.items():
         getattr(d, k)[:] = np.asarray(v, np.float64)
@@ -89,16 +95,8 @@ def run_mjx(env, actions=None, kinds=()):
 
 
 def speed_program(env, n):
-    def run(key):
-        s = jax.vmap(env.reset)(jax.random.split(key, n))
-
-        def body(carry, t):
-            s, k = carry
-            k, ka = jax.random.split(k)
-            a = jax.random.uniform(ka, (n, env.action_size), minval=-1, maxval=1)
-            return (jax.vmap(env.step)(s, a), k), ()
-        (s, _), _ = jax.lax.scan(body, (s, key), jnp.arange(25))
-        return s.obs
+    """The random-action rollout of ``env_throughput`` (25 steps), compiled and run once."""
+    run = random_rollout(env, n, SPEED_STEPS)
     t0 = time.perf_counter()
     c = jax.jit(run, compiler_options=env.compiler_options).lower(jax.random.PRNGKey(0)).compile()
     jax.block_until_ready(c(jax.random.PRNGKey(0)))
@@ -123,8 +121,9 @@ def main(argv=None):
     variants = dict(parse_variant(v) for v in a.variants)
     actions = np.asarray(jax.random.uniform(jax.random.PRNGKey(1), (a.random, T, 4), minval=-1, maxval=1))
     ref_env = envs.make("fetch")
-    c_script = {k: run_c(ref_env, kind=k) for k in ("push", "lift")}
-    c_random = np.stack([run_c(ref_env, actions=actions[i]) for i in range(a.random)])
+    mj = reference_model()
+    c_script = {k: run_c(ref_env, mj, kind=k) for k in ("push", "lift")}
+    c_random = np.stack([run_c(ref_env, mj, actions=actions[i]) for i in range(a.random)])
     c_disp = np.linalg.norm(c_random[:, -1] - c_random[:, 0], axis=-1)
     res = {"n": a.n, "T": T, "random": a.random,
            "c": {"push_moved_m": float(np.linalg.norm(c_script["push"][-1] - c_script["push"][0])),
@@ -156,9 +155,10 @@ def main(argv=None):
             best[k] = min(best[k], time.perf_counter() - t0)
     first = next(iter(best))
     for k, v in best.items():
-        res["variants"][k]["steps_per_s"] = a.n * 25 / v
+        res["variants"][k]["steps_per_s"] = a.n * SPEED_STEPS / v
         res["variants"][k]["speedup"] = best[first] / v
-        print(f"{k:10s} {a.n * 25 / v:8.0f} env steps/s  {best[first] / v:5.2f}x {first}", flush=True)
+        steps_s = res["variants"][k]["steps_per_s"]
+        print(f"{k:10s} {steps_s:8.0f} env steps/s  {best[first] / v:5.2f}x {first}", flush=True)
     print("MuJoCo C:", res["c"], flush=True)
     if a.no_record:
         return res

@@ -41,8 +41,11 @@ if sys.platform.startswith("linux"):
 # MJX's JAX backend, which we use, does not need it, so keep it out of the CLI's output.
 with contextlib.redirect_stdout(io.StringIO()):
     import mujoco.mjx  # noqa: F401
+from envs import lapack_cpu
 from brax import envs as _brax_envs
 from brax.envs.base import Wrapper
+
+lapack_cpu.install()   # MJX's batched Cholesky and triangular solves cannot hang an old jaxlib's CPU pool
 
 # name -> (module, class). Modules are imported when the env is first built.
 _REGISTRY: dict[str, tuple[str, str]] = {

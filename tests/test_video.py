@@ -25,6 +25,10 @@ POINT = ["--env", "point_star", "--set", "train.total_env_steps=400", "--set", "
          "--set", "train.learning_starts=100", "--set", "train.num_envs=2", "--set", "train.batch_size=16",
          "--set", "train.updates_per_env_step=0.5", "--set", "sac.hidden=[8]", "--set", "smm.disc_hidden=[8]",
          "--quiet", "--no-plot"]
+FETCH = ["--env", "fetch", "--set", "env.episode_length=10", "--set", "sac.hidden=[8]", "--set",
+         "smm.disc_hidden=[8]", "--set", "smm.num_skills=2", "--set", "train.num_envs=2", "--set",
+         "train.total_env_steps=40", "--set", "train.steps_per_epoch=20", "--set", "train.learning_starts=10",
+         "--set", "train.batch_size=4", "--quiet", "--no-plot"]
 ANT = ["--env", "ant_star", "--set", "env.episode_length=20", "--set", "sac.hidden=[8]", "--set",
        "smm.disc_hidden=[8]", "--set", "train.num_envs=2", "--set", "train.total_env_steps=40", "--set",
        "train.steps_per_epoch=20", "--set", "train.learning_starts=10", "--set", "train.batch_size=4",
@@ -294,3 +298,22 @@ def test_eval_video_and_html_of_a_trained_ant_star_run(tmp_path, capsys):
         assert "torso" in system["geoms"] and 1 <= len(system["states"]["x"]) <= 20
     last = [np.array(s["states"]["x"][-1]["pos"]) for s in skills.values()]
     assert all(np.abs(a - b).max() > 1e-3 for i, a in enumerate(last) for b in last[i + 1:])
+
+
+@pytest.mark.slow
+def test_eval_video_and_html_of_a_trained_fetch_run(tmp_path, capsys):
+    pytest.importorskip("gymnasium_robotics")
+    out = tmp_path / "fetch"
+    assert cli.main(["train", *FETCH, "--out", str(out)]) == 0
+    assert cli.main(["eval", str(out), "--episodes", "1", "--video", "--html", "--frames", "6",
+                     "--size", "160x120"]) == 0
+    assert "video: " in capsys.readouterr().err
+    frames = _read(out / f"video.{video.encoder()}")
+    assert frames.shape == (6, 120, 320, 3)                       # two skills side by side
+    for f in frames[::2]:
+        assert all(map(_drawn, _tiles(f, 1, 2)))      # MuJoCo drew the arm, the table and the block
+    skills = _page_skills((out / "viewer.html").read_text())
+    assert list(skills) == ["z = 0", "z = 1"]
+    for system in skills.values():
+        assert 1 <= len(system["states"]["x"]) <= 6
+

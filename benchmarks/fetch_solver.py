@@ -12,8 +12,12 @@ per-episode difference. Also the solver's iterations per physics step (mean, max
 
     python -m benchmarks.fetch_solver --n 16 --variants base=20,20,1e-8 tol=20,20,1e-5 it4=4,4,1e-8
 
-A variant is NAME=ITERATIONS,LS_ITERATIONS,TOLERANCE[,MAX_CONTACT_POINTS] (the env options
-``iterations``, ``ls_iterations``, ``tolerance``, ``max_contact_points``).
+A variant is NAME=ITERATIONS,LS_ITERATIONS,TOLERANCE[,MAX_CONTACT_POINTS][,timestep=S,n_frames=N]
+(the env options ``iterations``, ``ls_iterations``, ``tolerance``, ``max_contact_points``, and the
+physics step and steps per env step; MuJoCo C keeps the model's 0.002 s x 20):
+
+    python -m benchmarks.fetch_solver --n 64 --variants base=10,10,1e-8,4 \
+        dt4=10,10,1e-8,4,timestep=0.004,n_frames=10
 """
 from __future__ import annotations
 
@@ -106,9 +110,14 @@ def speed_program(env, n):
 
 def parse_variant(text):
     name, _, vals = text.partition("=")
-    it, ls, tol, *mcp = vals.split(",")
+    it, ls, tol, *rest = vals.split(",")
     kw = {"iterations": int(it), "ls_iterations": int(ls), "tolerance": float(tol)}
-    return name, dict(kw, max_contact_points=int(mcp[0])) if mcp else kw
+    if rest and "=" not in rest[0]:
+        kw["max_contact_points"] = int(rest.pop(0))
+    for item in rest:                     # timestep=S, n_frames=N
+        key, _, value = item.partition("=")
+        kw[key] = int(value) if key == "n_frames" else float(value)
+    return name, kw
 
 
 def main(argv=None):

@@ -14,7 +14,8 @@ gripper opening (action (0, 0, 0, 1)). ``reset`` puts that state into MJX (kinem
 Step (gym's ``_set_action`` and ``n_substeps=20``): action in [-1, 1]^4 = (dx, dy, dz, grip). The
 mocap is put at the gripper link's position + 0.05 * action[:3] (m) with the fixed rotation, each
 finger's position target at its current opening + action[3] (clipped to 0..0.2: +1 opens, -1 closes,
-0 holds), then ``n_frames`` = 20 physics steps of 0.002 s: 0.04 s per env step.
+0 holds), then ``n_frames`` = 20 physics steps of ``timestep`` = 0.002 s (the model's): 0.04 s per env
+step (``timestep=0.004, n_frames=10`` keeps the 0.04 s with half the physics steps).
 
 Observation (25, the release's ``_get_obs``): grip xyz (site robot0:grip), block xyz, block - grip,
 the two finger joints, block Euler angles (gym's ``mat2euler``), block linear velocity minus the
@@ -102,7 +103,7 @@ class Fetch(PipelineEnv):
                  distance_threshold: float = 0.1, terminate_upon_failure: bool | None = None,
                  init_object_pos: str = "center", episode_length: int = 50, n_frames: int = N_SUBSTEPS,
                  iterations: int = 10, ls_iterations: int = 10, tolerance: float = 1e-8,
-                 max_contact_points: int | None = 4):
+                 max_contact_points: int | None = 4, timestep: float = 0.002):
         c = _envs.check
         c(NAME, "task", task in TASKS, "one of " + ", ".join(TASKS))
         c(NAME, "reward", reward in REWARDS, "one of " + ", ".join(REWARDS))
@@ -121,8 +122,9 @@ class Fetch(PipelineEnv):
         c(NAME, "tolerance", _is_num(tolerance) and tolerance > 0, "a positive number")
         c(NAME, "max_contact_points", max_contact_points is None or _is_int(max_contact_points, 1),
           "null (every contact) or an integer >= 1")
+        c(NAME, "timestep", _is_num(timestep) and timestep > 0, "a positive number (s)")
         cpu_flag_for_plain_jit()      # before the first jax op below starts the backends
-        self.spec = fetch_spec(iterations, ls_iterations, tolerance, max_contact_points)
+        self.spec = fetch_spec(iterations, ls_iterations, tolerance, max_contact_points, timestep)
         mj = self.spec.compile()
         self._ids(mj)
         self._start = self._start_state(mj, n_frames)

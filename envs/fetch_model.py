@@ -134,9 +134,12 @@ def model_path() -> str:
 
 
 def fetch_spec(iterations: int = 10, ls_iterations: int = 10, tolerance: float = 1e-8,
-               max_contact_points: int | None = 4) -> mujoco.MjSpec:
-    """gym's pick-and-place model, MJX-ready (see the module docstring for the edits)."""
+               max_contact_points: int | None = 4, timestep: float | None = None) -> mujoco.MjSpec:
+    """gym's pick-and-place model, MJX-ready (see the module docstring for the edits); ``timestep``
+    (s) replaces the model's 0.002 when given."""
     spec = mujoco.MjSpec.from_file(model_path())
+    if timestep is not None:
+        spec.option.timestep = timestep
     for g in spec.geoms:
         if g.parent.name == "table0":
             g.name = "table0"              # the table's geom is unnamed in the XML

@@ -133,9 +133,19 @@ def test_missing_package_names_the_extra(monkeypatch):
 
 def test_options_are_checked():
     for bad in ({"task": "pick"}, {"reward": "x"}, {"distance_threshold": 0}, {"init_object_pos": "left"},
-                {"terminate_upon_failure": 1}):
+                {"terminate_upon_failure": 1}, {"timestep": 0}):
         with pytest.raises(envs.EnvError, match=next(iter(bad))):
             envs.make("fetch", **bad)
+
+
+def test_timestep_option_sets_the_physics_step_and_keeps_the_env_step():
+    env = envs.make("fetch", timestep=0.004, n_frames=10)
+    assert env.sys.mj_model.opt.timestep == pytest.approx(0.004) and env.dt == pytest.approx(0.04)
+    from benchmarks.fetch_solver import parse_variant
+    assert parse_variant("dt4=10,10,1e-8,4,timestep=0.004,n_frames=10") == ("dt4", {
+        "iterations": 10, "ls_iterations": 10, "tolerance": 1e-8, "max_contact_points": 4,
+        "timestep": 0.004, "n_frames": 10})
+    assert parse_variant("b=20,20,1e-6") == ("b", {"iterations": 20, "ls_iterations": 20, "tolerance": 1e-6})
 
 
 def test_contract_and_reset(env):

@@ -5,9 +5,9 @@ least ``MIN_WORK`` flops (LAPACK's own estimate) splits its batch over XLA's int
 blocks the pool thread it runs on until the pieces finish. When as many such calls run at once as
 the pool has threads (two on a 2-core machine), every thread waits for pieces that no thread is left
 to run, and the program hangs with all threads idle. MuJoCo MJX calls both routines in every physics
-step (the mass matrix's factor and the Newton solver's), so a vmapped MJX env on a small CPU hangs
-once its batch is large enough, as ``smm-jax eval`` of a Fetch run did. jaxlib 0.11.1 runs the batch
-inline in open-source builds (jax commit 859992407d), which is this module's fix too.
+step (the mass matrix's factor and the Newton solver's), so a vmapped MJX env on a small CPU can hang
+once its batch is large enough (Fetch's 21x21 mass matrix: more than 64 envs). jaxlib 0.11.1 runs
+the batch inline in open-source builds (jax commit 859992407d), which is this module's fix too.
 
 ``install()`` (called by ``envs`` when it imports MJX) gives the two primitives a CPU lowering that,
 for a batch at or above ``MIN_WORK``, runs the call as a loop over pieces below it (``jax.lax.map``

@@ -314,6 +314,8 @@ def test_eval_video_and_html_of_a_trained_fetch_run(tmp_path, capsys):
         assert all(map(_drawn, _tiles(f, 1, 2)))      # MuJoCo drew the arm, the table and the block
     skills = _page_skills((out / "viewer.html").read_text())
     assert list(skills) == ["z = 0", "z = 1"]
-    for system in skills.values():
-        assert 1 <= len(system["states"]["x"]) <= 6
+    for system in skills.values():        # 6 steps cannot push the block off the table: no episode ends
+        assert len(system["states"]["x"]) == 6
+    a, b = (np.array(s["states"]["x"][-1]["pos"]) for s in skills.values())
+    assert np.abs(a - b).max() > 1e-3                 # the two skills moved the arm differently
 

@@ -126,6 +126,8 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
         for t in tables:
             t["rows"] = [r for r in t["rows"] if r[1] in {float(x) for x in at}]
     first = tables[0]
+    if pairs and first["kind"] == "fraction":
+        raise MergeError("--paired compares epochs to a goal; these are goals-visited tables")
     for t in tables[1:]:
         for key in ("kind", "budget", "xname"):
             if t[key] != first[key]:
@@ -165,8 +167,6 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
     setup = re.sub(r"halls \[[^\]]*\]", f"halls {[int(x) for x in xs]}", setup)
     parts += [f"Paper's claim: {first['claim']}", "", setup, "",
               report.markdown_table(header, rows), ""]
-    if pairs and first["kind"] == "fraction":
-        raise MergeError("--paired compares epochs to a goal; these are goals-visited tables")
     if pairs:
         parts += paired_table(results, xs, first["xname"], first["budget"], pairs)
     parts += [*first["notes"], "- 95% intervals: percentile bootstrap over seeds, 10k resamples"]

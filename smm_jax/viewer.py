@@ -117,11 +117,17 @@ def _need(js_dir, name: str) -> Path:
     return path
 
 
+def check_js(js_dir) -> dict:
+    """``plan(js_dir)``'s modules {module: brax's source, or the path of the file in ``js_dir``};
+    JSError naming the first file missing."""
+    return {m: s if s is not None else _need(js_dir, m) for m, s in plan(js_dir)[2].items()}
+
+
 def local_js(js_dir) -> tuple[dict, dict, dict]:
     """``plan(js_dir)`` with every module's source read; JSError naming the first file missing."""
-    imports, scripts, mods = plan(js_dir)
-    return imports, scripts, {m: s if s is not None else _need(js_dir, m).read_text()
-                              for m, s in mods.items()}
+    imports, scripts, _ = plan(js_dir)
+    return imports, scripts, {m: s if isinstance(s, str) else s.read_text()
+                              for m, s in check_js(js_dir).items()}
 
 
 def _offline(doc: str, imports: dict, scripts: dict) -> str:
@@ -203,6 +209,7 @@ def write(path, env, episodes: dict, skills, title: str, js_dir=None):
 def fetch_js(js_dir) -> list[Path]:
     """Fills ``js_dir`` with the files of ``plan`` from the npm registry (``npm pack NAME@VERSION``,
     the files the page needs unpacked to DIR/NAME@VERSION/); returns them."""
+    import contextlib
     import shutil
     import subprocess
     import tarfile
@@ -211,14 +218,14 @@ def fetch_js(js_dir) -> list[Path]:
     npm, pkgs = shutil.which("npm"), packages()
     if npm is None:
         raise JSError(f"npm not found (install Node.js): it fetches {', '.join(pkgs)} into {js_dir}")
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as opened:
         tars = {}
         for pkg in pkgs:
             p = subprocess.run([npm, "pack", pkg, "--pack-destination", tmp, "--silent"],
                                capture_output=True, text=True)
             if p.returncode != 0:
                 raise JSError(f"npm pack {pkg} failed: {(p.stderr.strip().splitlines() or ['?'])[-1]}")
-            tars[pkg] = tarfile.open(Path(tmp) / p.stdout.split()[-1])
+            tars[pkg] = opened.enter_context(tarfile.open(Path(tmp) / p.stdout.split()[-1]))
 
         def unpack(name: str) -> Path:
             pkg, _, inner = name.partition("/")
@@ -229,8 +236,6 @@ def fetch_js(js_dir) -> list[Path]:
 
         got = [unpack(f"{pkg}/package.json") for pkg in pkgs]
         got += [unpack(m) for m, s in plan(js_dir)[2].items() if s is None]
-        for t in tars.values():
-            t.close()
     return got
 
 

@@ -103,7 +103,7 @@ def _media_options(args, cfg, env):
                          "top-down)")
     if args.js_dir is not None:
         try:
-            viewer.local_js(args.js_dir)                 # a file missing: said now
+            viewer.check_js(args.js_dir)                 # a file missing: said now
         except viewer.JSError as e:
             raise UsageError(str(e)) from None
     if args.video and video.mj_model(env) is not None:

@@ -41,13 +41,13 @@ def make_discriminator(hidden, num_skills: int, learning_rate, axes,
         params = net.init(key, jnp.zeros((1, axes.shape[0])))
         return DState(params, opt.init(params))
 
+    @jax.named_scope("smm.d")
     def fit(st: DState, s, z):
         """One step on the batch (s, z). log d(z|s) comes from d *before* its step, as the released
         code does: it reuses the loss's forward pass, and the d step and the SAC step then do not
         depend on each other."""
         x = s[..., axes]
 
-        @jax.named_scope("smm.d")
         def loss(p):
             logits = net.apply(p, x)
             return -jnp.mean(log_d_of(logits, z)), logits

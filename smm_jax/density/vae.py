@@ -81,6 +81,7 @@ def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta,
         params = net.init(key, jnp.zeros((1, width)), jnp.zeros((1, num_skills)), jnp.zeros((1, code)))
         return VAEState(params, opt.init(params))
 
+    @jax.named_scope("smm.q_noise")
     def noise(key, shape):
         return jax.random.normal(key, tuple(shape) + (code,))
 
@@ -95,11 +96,13 @@ def make(axes, grid: Grid | None, num_skills: int, hidden: int, code: int, beta,
         kl = -0.5 * jnp.sum(1 + logvar - mu ** 2 - jnp.exp(logvar), -1)
         return mse + beta * jnp.mean(kl), mse
 
+    @jax.named_scope("smm.q_fit")
     def update(st: VAEState, s, z, eps):
         x, z1 = inputs(s, z)
         params, o, l, mse = optim.step(loss, opt, st.params, st.opt, x, z1, eps_of(eps, x))
         return VAEState(params, o), {"vae_loss": l, "vae_mse": mse}
 
+    @jax.named_scope("smm.log_q")
     def log_prob(st: VAEState, s, z, eps=None):
         x, z1 = inputs(s, z)
         eps = jnp.zeros(x.shape[:-1] + (code,)) if eps is None else eps_of(eps, x)

@@ -103,14 +103,16 @@ def _reply(w, tree) -> dict:
 
 
 def run_interleaved(jobs, rounds: int):
-    """``jobs``: (tree, worker spec JSON, label). Each job gets a worker process; they compile one at
-    a time (no compile overlaps another), then their epochs are timed round by round in a shuffled
-    order, so the machine's drift falls on all alike. Returns (each worker's ready reply, its epoch
-    times, the 1-minute load as the rounds began)."""
+    """``jobs``: (tree, worker spec JSON, label), or (tree, spec, label, command) for a worker of
+    another program that speaks the same protocol (the released code's: ``released_worker.py``).
+    Each job gets a worker process; they compile one at a time (no compile overlaps another), then
+    their epochs are timed round by round in a shuffled order, so the machine's drift falls on all
+    alike. Returns (each worker's ready reply, its epoch times, the 1-minute load as the rounds
+    began)."""
     workers, ready = [], []
-    for tree, spec, label in jobs:
-        w = subprocess.Popen([sys.executable, "-c", WORKER, str(tree), spec], stdin=subprocess.PIPE,
-                             stdout=subprocess.PIPE, text=True)
+    for tree, spec, label, *command in jobs:
+        argv = command[0] if command else [sys.executable, "-c", WORKER, str(tree), spec]
+        w = subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         workers.append(w)
         ready.append(_reply(w, tree))
         print(f"compiled {label}: compile {ready[-1]['compile_s']:.1f} s", flush=True)

@@ -104,6 +104,7 @@ def profile(compiled, run, pattern: str, depth: int):
 
 def train_program(a):
     from smm_jax import default_config, make_train, override
+    from smm_jax.train import warmup_steps
     cfg = override(default_config("point_star", a.method),
                    {"train.steps_per_epoch": a.steps, "train.learning_starts": 1000,
                     "train.total_env_steps": 100 * a.steps, **parse_sets(a.set)})
@@ -114,7 +115,7 @@ def train_program(a):
     def run():
         state["ts"], m = jax.block_until_ready(compiled(state["ts"]))
         return m
-    for _ in range(-(-1000 // a.steps) + 2):     # past the warm-up, and one epoch with updates
+    for _ in range(-(-warmup_steps(cfg) // a.steps) + 1):   # past the warm-up, one epoch with updates
         m = run()
     return compiled, run, int(m["updates"]), "update"
 

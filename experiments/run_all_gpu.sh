@@ -28,7 +28,11 @@ for name in "${NAMES[@]}"; do
   timeout --kill-after=10 "$LIMIT" "$PY" -m "experiments.$name" --scale paper --compile-workers 3 \
     --out "$OUT_DIR" "${EXTRA[@]}" >"$OUT_DIR/$name.log" 2>&1
   rc=$?
-  echo "$name: exit $rc (124: stopped by the $LIMIT s limit; its table is PARTIAL)"
+  case $rc in
+    0) echo "$name: done" ;;
+    124|137) echo "$name: stopped by the $LIMIT s limit (exit $rc); its table is PARTIAL" ;;
+    *) echo "$name: failed (exit $rc); see $OUT_DIR/$name.log" ;;
+  esac
   [ "$rc" -ne 0 ] && status=1
 done
 for name in "${NAMES[@]}"; do

@@ -48,10 +48,10 @@ def main(argv=None):
         "length 3 after ~700 epochs but fails for longer halls, while SMM solves all hall lengths with "
         "either horizon; state entropy matters most for the Ant.",
         f"ant_star (maze scaled for the Ant: hall width 3, centre radius 4, goal radius 1), 3 halls, p* "
-        f"uniform on the 3 goals, hall lengths {list(xs)}, {epochs} epochs of {scale['steps_per_epoch']} "
-        f"env steps ({scale['num_envs']} envs, {scale['updates_per_env_step']:g} updates per env step, nets "
-        f"{h}, reward "
-        f"scale {base.smm.reward_scale:g}, {scale['learning_starts']} warm-up steps); 'reached' = any "
+        f"uniform on the 3 goals, hall lengths {list(xs)}, {epochs} epochs of {base.train.steps_per_epoch} "
+        f"env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} updates per env step, "
+        f"nets {list(base.sac.hidden)}, reward "
+        f"scale {base.smm.reward_scale:g}, {base.train.learning_starts} warm-up steps); 'reached' = any "
         "goal region entered by the torso during training; 'in eval' = by one of the "
         f"{base.train.eval_episodes} evaluation episodes of the policy (sampled actions) after an epoch.")
     return time_to_goal_sweep(args, rep, base, xs, epochs, groups,

@@ -97,7 +97,7 @@ def make_adaptation(cfg, args, goal_env):
     ``args.adaptation`` (posterior: "" the trained policy alone, " + HA" historical averaging, with
     the same key); ``goal`` may be traced. ``goal_env``: ``make_env(goal_config(cfg))``, built once
     for all methods (they differ in SAC and SMM settings, not in the env)."""
-    E = SCALES[args.scale]["episodes"]
+    E = args.episodes
     if args.adaptation == "posterior":
         spec = spec_of(cfg, goal_env)
 
@@ -142,7 +142,6 @@ def prepare_method(cfg, goals: np.ndarray, args, goal_env) -> dict:
 
 
 def execute_method(p: dict, goals: int, episodes: int, log) -> dict:
-    t0 = time.perf_counter()
     """Runs a prepared method: {row suffix: its result} (the rows share the training and its costs)."""
     t0 = time.perf_counter()
     rows, r_env = jax.tree.map(np.asarray, jax.block_until_ready(p["compiled"](p["keys"])))
@@ -168,9 +167,9 @@ def base_config(sc: dict, epochs: int, env: str = "fetch"):
         "density.vae_code": sc["vae"][1]})
 
 
-def methods_of(sc: dict) -> dict:
-    """Method name -> config overrides: SAC, then SMM with each of the scale's K."""
-    return {"SAC": SAC, **{f"SMM K={k}": {"smm.num_skills": k} for k in sc["skills"]}}
+def methods_of(skills) -> dict:
+    """Method name -> config overrides: SAC, then SMM with each K of ``skills``."""
+    return {"SAC": SAC, **{f"SMM K={k}": {"smm.num_skills": k} for k in skills}}
 
 
 def parse(argv):
@@ -184,6 +183,13 @@ def parse(argv):
                        help="posterior, the '+ HA' rows: share of episodes the trained policy acts in, the "
                             "rest one of the newest snapshots or it (default %(default)g, the release's "
                             "test_ha)")
+        p.add_argument("--goals", type=int, default=None, metavar="N",
+                       help="number of test goals (default: the scale's, 50 at paper scale)")
+        p.add_argument("--episodes", type=int, default=None, metavar="E",
+                       help="test episodes per goal (default: the scale's, 100 at paper scale)")
+        p.add_argument("--skills", type=int, nargs="+", default=None, metavar="K",
+                       help="SMM's numbers of skills, one method each (default: the scale's, 4 8 at paper "
+                            "scale)")
         p.add_argument("--keep-solved-goals", action="store_true",
                        help="keep goals the block holds at its start (default: draw them again, as released)")
         p.add_argument("--finetune-reward-scale", type=float, default=FINETUNE_REWARD_SCALE, metavar="S",
@@ -196,6 +202,15 @@ def parse(argv):
         args.parser.error(f"--on-policy-prob must be in [0, 1]; got {args.on_policy_prob:g}")
     if not args.finetune_reward_scale > 0:
         args.parser.error(f"--finetune-reward-scale must be > 0; got {args.finetune_reward_scale:g}")
+    sc = SCALES[args.scale]
+    args.skills = tuple(args.skills or sc["skills"])
+    if min(args.skills) < 2:
+        args.parser.error(f"--skills must be >= 2 each (SAC is K = 1); got {list(args.skills)}")
+    for name in ("goals", "episodes"):
+        if getattr(args, name) is None:
+            setattr(args, name, sc[name])
+        elif getattr(args, name) < 1:
+            args.parser.error(f"--{name} must be >= 1; got {getattr(args, name)}")
     if args.finetune_updates < 0:
         args.parser.error(f"--finetune-updates must be >= 0; got {args.finetune_updates}")
     return args
@@ -206,13 +221,13 @@ def main(argv=None):
     sc = SCALES[args.scale]
     epochs = args.epochs or sc["epochs"]
     base = command_line.with_sets(args, base_config(sc, epochs, args.env))
-    methods = command_line.select_groups(args, methods_of(sc))
+    methods = command_line.select_groups(args, methods_of(args.skills))
     goal_env = make_env(goal_config(base))
-    goals, rejected = goals_of(goal_env, sc["goals"], redraw=not args.keep_solved_goals)
+    goals, rejected = goals_of(goal_env, args.goals, redraw=not args.keep_solved_goals)
     at_start = solved_at_start(goal_env, goals)
-    E = sc["episodes"]
+    E = args.episodes
     radius = goal_radius(goal_env)
-    marks = [m for m in MARKS if m <= E] or [E]
+    marks = sorted({m for m in MARKS if m <= E} | {E})   # and the whole budget
     test = (f"the released test protocol: {E} episodes, no updates, z from the p(z) posterior (coeff 1), the "
             f"trained policy alone (rows '{HA.strip()}': in {args.on_policy_prob:g} of the episodes, else "
             "one of "
@@ -225,11 +240,12 @@ def main(argv=None):
         args, f"Fig. 2c: {args.env}, fraction of goals found vs test episodes",
         "SMM explores the table and finds most goals quickly; SAC, trained on the same p*, fails to find "
         "over 70% of them within 100 episodes.",
-        f"{args.env}, {sc['episode_length']}-step episodes; training: {epochs} epochs of "
-        f"{sc['steps_per_epoch']} "
-        f"env steps ({sc['num_envs']} envs, {sc['updates_per_env_step']:g} updates per env step, nets "
-        f"{list(sc['hidden'])}, "
-        f"VAE density {list(sc['vae'])} on {q_input(base, goal_env)}, reward scale "
+        f"{args.env}, {base.env.kwargs()['episode_length']}-step episodes; training: {epochs} epochs of "
+        f"{base.train.steps_per_epoch} "
+        f"env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} updates per env step, "
+        f"nets {list(base.sac.hidden)}, "
+        f"VAE density {[base.density.vae_hidden, base.density.vae_code]} on {q_input(base, goal_env)}, "
+        "reward scale "
         f"{base.smm.reward_scale:g}); "
         "then for each of "
         f"{len(goals)} goals (uniform on the table, fixed across methods and seeds; {rejected} draws within "

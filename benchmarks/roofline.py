@@ -8,9 +8,11 @@ For SAC, SMM with the VAE and SMM with the histogram at ``benchmarks.vs_released
   scores), d's fit. (XLA counts a loop's body once, so the trainer's scanned update cannot be asked.)
 - the trainer's updates/s (epochs of one update per env step, methods timed in alternating rounds),
   and the GFLOP/s that makes;
-- two ceilings measured in the same run: a chain of the update's commonest matmul, (batch, 300) x
-  (300, 300), and a large square matmul (the machine's dense rate). ``ceiling`` is the updates/s an
-  update would reach if all its flops ran at the layer-shaped rate, with nothing else to do.
+- two reference rates measured in the same run: a dependent chain of the update's commonest
+  matmul, (batch, 300) x (300, 300) (a rate its layers can run at; the update's independent ops
+  can overlap on several cores, so an update may beat it), and a large square matmul, the machine's
+  dense rate. ``ceiling`` is the updates/s an update would reach if all its flops ran at the dense
+  rate, with nothing else to do.
 
     python -m benchmarks.roofline --rounds 6
 """
@@ -103,7 +105,7 @@ def main(argv=None):
                       "updates_per_epoch": spe * cfg.train.updates_per_env_step, "rates": []}
     B = int(cfg.train.batch_size)
     layer = matmul_rate(B, 300, 300, 2000)
-    dense = matmul_rate(1024, 1024, 1024, 20)
+    dense = matmul_rate(1024, 1024, 1024, 20)   # before the rounds; the layer rate before and after
     for _ in range(a.rounds):              # alternating rounds: the VM's drift falls on all alike
         for r in runs.values():
             t = time.perf_counter()
@@ -115,12 +117,13 @@ def main(argv=None):
     for name, r in runs.items():
         rate = statistics.median(r["rates"])
         gf = rate * r["flops"] / 1e9
-        ceiling = layer * 1e9 / r["flops"]
+        ceiling = dense * 1e9 / r["flops"]
         parts = ", ".join(f"{k} {v / 1e6:.0f}" for k, v in r["parts"].items())
         results["methods"][name] = {"flops": r["flops"], "parts": r["parts"], "updates_per_s": r["rates"],
                                     "median": rate, "gflops": gf, "ceiling": ceiling}
         line = (f"{name}: {r['flops'] / 1e6:.0f} MFLOP per update ({parts}), {rate:.0f} updates/s, "
-                f"{gf:.0f} GFLOP/s = {gf / layer:.0%} of the layer rate, ceiling {ceiling:.0f} updates/s")
+                f"{gf:.0f} GFLOP/s = {gf / layer:.0%} of the layer rate, {gf / dense:.0%} of the dense rate, "
+                f"ceiling {ceiling:.0f} updates/s")
         print(line)
         lines.append(line)
     if not a.no_record:

@@ -33,7 +33,7 @@ from benchmarks.common import add_record_option, machine, record
 from benchmarks.vs_released import METHODS
 from smm_jax import default_config, make_train, override
 from smm_jax.density import make_density
-from smm_jax.discriminator import make_discriminator
+from smm_jax.discriminator import discriminator_of
 from smm_jax.env_spec import spec_of
 from smm_jax.sac import Batch, make_sac
 from smm_jax.train import make_env, warmup_steps
@@ -57,8 +57,7 @@ def update_flops(cfg) -> dict:
     batch = Batch(s, jax.nn.one_hot(z, K), jnp.zeros((B, act)), jnp.zeros(B), s, jnp.zeros(B))
     out = {"sac": flops(sac.update, sac.init(key), batch, key)}
     if c.num_skills > 1:
-        d = make_discriminator(c.disc_hidden, K, c.disc_learning_rate,
-                               spec.axes if c.disc_axes is None else c.disc_axes, cfg.sac.net_init)
+        d = discriminator_of(cfg, spec)
         out["d"] = flops(d.fit, d.init(key), s, z)
     if cfg.density.kind == "vae":
         q = make_density(cfg, spec, K)

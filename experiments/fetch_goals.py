@@ -33,7 +33,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments import command_line, engine, fetch_plots, report
-from experiments.fetch_report import goal_radius, goals_of, load_raw, save_raw, solved_at_start, table_rows  # noqa: F401
+from experiments.fetch_report import (RAW, goal_radius, goals_of, load_raw, save_raw,  # noqa: F401
+                                      solved_at_start, table_header, table_rows)
 from smm_jax import adapt, default_config, override
 from smm_jax.env_spec import spec_of
 from smm_jax.methods import SAC_REWARD
@@ -62,7 +63,6 @@ TEST_POLICIES = 10
 HA = " + HA"                   # the row suffix of the test with historical averaging
 FINETUNE_REWARD_SCALE = 1.0    # finetune: the sparse goal reward's scale, whatever training used
 FINETUNE_UPDATES = 1           # finetune: gradient updates per env step
-RAW = "fetch_goals_raw.npz"    # per-seed results, written next to the table
 
 
 def q_input(cfg, env) -> str:
@@ -202,7 +202,8 @@ def parse(argv):
         args.parser.error(f"--on-policy-prob must be in [0, 1]; got {args.on_policy_prob:g}")
     if not args.finetune_reward_scale > 0:
         args.parser.error(f"--finetune-reward-scale must be > 0; got {args.finetune_reward_scale:g}")
-    sc = SCALES[args.scale]
+    sc = args.sc = SCALES[args.scale]          # the scale's settings; the options below override them
+    args.epochs = args.epochs or sc["epochs"]
     args.skills = tuple(args.skills or sc["skills"])
     if min(args.skills) < 2:
         args.parser.error(f"--skills must be >= 2 each (SAC is K = 1); got {list(args.skills)}")
@@ -218,9 +219,8 @@ def parse(argv):
 
 def main(argv=None):
     args = parse(argv)
-    sc = SCALES[args.scale]
-    epochs = args.epochs or sc["epochs"]
-    base = command_line.with_sets(args, base_config(sc, epochs, args.env))
+    epochs = args.epochs
+    base = command_line.with_sets(args, base_config(args.sc, epochs, args.env))
     methods = command_line.select_groups(args, methods_of(args.skills))
     goal_env = make_env(goal_config(base))
     goals, rejected = goals_of(goal_env, args.goals, redraw=not args.keep_solved_goals)
@@ -256,9 +256,7 @@ def main(argv=None):
     results = {}
 
     def write(partial):
-        header = (["method"] + [f"found ≤ {m} ep [95% CI]" for m in marks]
-                  + ["max p(z) after the test", "mean r_env, last epoch", "seeds"])
-        rep.write(header, table_rows(results, marks), partial=partial, notes=[
+        rep.write(table_header(marks), table_rows(results, marks), partial=partial, notes=[
             f"found = block centre within {radius:g} m of the goal at any step; a goal not found counts as "
             f"> {E} episodes (the budget); {int(at_start.sum())} of {len(goals)} goals hold at the start",
             "max p(z): the largest skill probability after the last test episode (1/K: unmoved), mean over "
@@ -271,8 +269,9 @@ def main(argv=None):
             f"per-seed results: {RAW} (per method: first = episode of first success, (seeds, goals); r_env, "
             "(seeds, epochs)), from which a table of runs made apart can be merged"])
         if results:
-            fetch_plots.plot(results, goals, E, args)
-            save_raw(results, args.out / RAW)
+            fetch_plots.plot(results, goals, E, rep.png, args.env,
+                             f"{args.env} goals ({args.scale} scale, {args.seeds} seeds)")
+            save_raw(results, args.out / RAW, goals)
 
     compiled = engine.compiled_in_order(
         list(methods), lambda lab: prepare_method(override(base, methods[lab]), goals, args, goal_env),

@@ -17,7 +17,9 @@ def table_box(env: str):
     return (-TABLE_HALF[0], -TABLE_HALF[1], 2 * TABLE_HALF[0], 2 * TABLE_HALF[1]), (0.0, 0.0)
 
 
-def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
+def plot(results: dict, goals, episodes: int, png, env: str, title: str) -> None:
+    """``png`` (found vs episodes) and, unless ``goals`` is None, STEM_scatter.png beside it (the
+    goals coloured by the episodes each method took to find them)."""
     from matplotlib.patches import Rectangle
 
     fig, (ax,) = figures.figure()
@@ -29,10 +31,10 @@ def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
     ax.set_ylabel("fraction of goals found")
     ax.set_ylim(0, 1)
     ax.legend(fontsize=8)
-    figures.save(fig, args.out / "fetch_goals.png", f"{args.env} goals ({args.scale} scale, {args.seeds} "
-                                                    "seeds)")
-
-    box, start = table_box(args.env)
+    figures.save(fig, png, title)
+    if goals is None:
+        return
+    box, start = table_box(env)
     fig, axes = figures.figure(ncols=len(results), width=3.2, height=3.6)
     for ax, (lab, r) in zip(axes, results.items()):
         ep = np.minimum(r["first"], episodes + 1).mean(0)  # mean over seeds, never = budget + 1
@@ -44,4 +46,4 @@ def plot(results: dict, goals: np.ndarray, episodes: int, args) -> None:
         ax.set_xlabel("goal x")
     axes[0].set_ylabel("goal y")
     fig.colorbar(sc, ax=axes[-1], fraction=0.05, pad=0.04, label=f"episodes to find (> {episodes}: never)")
-    figures.save(fig, args.out / "fetch_goals_scatter.png")
+    figures.save(fig, png.with_name(png.stem + "_scatter.png"))

@@ -1,5 +1,5 @@
 """Merges the tables of one figure's runs made apart into one table and plot: time to a goal (Fig. 2a,
-6a, 6b) or the fraction of goals visited (Fig. 2b).
+6a, 6b), the fraction of goals visited (Fig. 2b) or of test goals found (Fig. 2c).
 
     python -m experiments.merge --out experiments/results/hall_length.md a/hall_length.md b/hall_length.md
 
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments import report, stats
+from experiments import fetch_report, report, stats
 from experiments.hall_length import EVAL_PER_SEED, time_to_goal_plot, time_to_goal_table
 from experiments.num_halls import GOALS_PER_SEED, fraction_plot, fraction_summary, fraction_table
 from smm_jax.runs.rundir import atomic_write_text
@@ -120,7 +120,15 @@ def paired_table(results: dict, xs, xname: str, budget: int, pairs) -> list[str]
 
 def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command: str | None = None) -> Path:
     """Writes ``out`` (.md) and its .png from the tables at ``paths`` (only settings ``at`` when
-    given; ``pairs`` of methods get a paired-difference table); returns the .md path."""
+    given; ``pairs`` of methods get a paired-difference table); returns the .md path. Fig. 2c's
+    tables (``experiments.fetch_goals``) merge from their per-seed files (``fetch_report.merge``)."""
+    if fetch_report.is_fetch_table(str(paths[0]).partition("::")[0]):
+        if at is not None or pairs or any("::" in str(p) for p in paths):
+            raise MergeError("Fig. 2c tables merge whole: --at, --paired and ::METHOD do not apply")
+        try:
+            return fetch_report.merge(paths, out, command)
+        except ValueError as e:
+            raise MergeError(str(e)) from None
     tables = [read_table(p) for p in paths]
     if at is not None:
         for t in tables:
@@ -194,8 +202,9 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m experiments.merge", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("tables", nargs="+", help="NAME.md files written by hall_length, ablation, ant or "
-                                             "num_halls (NAME.md::METHOD,METHOD: only those methods' rows)")
+    p.add_argument("tables", nargs="+", help="NAME.md files written by hall_length, ablation, ant, "
+                                             "num_halls or fetch_goals (NAME.md::METHOD,METHOD: only those "
+                                             "methods' rows)")
     p.add_argument("--out", type=Path, required=True, help="merged NAME.md (its plot: NAME.png)")
     p.add_argument("--at", type=float, nargs="+", default=None, metavar="X",
                    help="keep only these settings (hall lengths) of every table")

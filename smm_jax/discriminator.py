@@ -57,3 +57,11 @@ def make_discriminator(hidden, num_skills: int, learning_rate, axes,
                                                    "disc_accuracy": jnp.mean(jnp.argmax(logits, -1) == z)}
 
     return Discriminator(init, fit)
+
+
+def discriminator_of(cfg, spec) -> Discriminator:
+    """The d(z|s) of a config: ``smm.disc_hidden`` layers, ``smm.disc_learning_rate``, on
+    ``smm.disc_axes`` (default: the axes q sees, ``spec.axes``), initialised as ``sac.net_init``."""
+    c = cfg.smm
+    return make_discriminator(c.disc_hidden, c.num_skills, c.disc_learning_rate,
+                              spec.axes if c.disc_axes is None else c.disc_axes, cfg.sac.net_init)

@@ -38,7 +38,7 @@ from smm_jax.acting import make_acting
 from smm_jax.batching import raw_key, summed_scan, tied_state, vmap_epoch  # noqa: F401 (vmap_epoch: API)
 from smm_jax.bonus import make_bonus
 from smm_jax.density import histogram, make_density
-from smm_jax.discriminator import make_discriminator
+from smm_jax.discriminator import discriminator_of
 from smm_jax.env_spec import spec_of
 from smm_jax.evaluate import make_rollout
 from smm_jax.rewards import smm_reward
@@ -105,8 +105,7 @@ def make_train(cfg: config_lib.Config, env=None):
     density = make_density(cfg, spec, K)
     bonus = make_bonus(cfg, obs_size, act_size)
     if K > 1:
-        disc = make_discriminator(c.disc_hidden, K, c.disc_learning_rate,
-                                  spec.axes if c.disc_axes is None else c.disc_axes, cfg.sac.net_init)
+        disc = discriminator_of(cfg, spec)
         fit_d, init_d = disc.fit, disc.init
     else:   # one skill: log d(z|s) = 0
         init_d = lambda key: None

@@ -87,3 +87,52 @@ def test_merge_joins_goals_visited_tables_by_setting_and_seed(tmp_path):
         merge([three, _time_to_goal_table(tmp_path, "time", 0, [1, 2])], tmp_path / "bad.md")
     with pytest.raises(MergeError, match="--paired"):
         merge([three], tmp_path / "bad.md", pairs=[("SMM K=2", "SMM K=2")])
+
+
+def _found_table(tmp_path, name, first_seed, first, goals=None, setup="fetch, 16 goals"):
+    """A Fig. 2c table as ``fetch_goals`` writes it, with its per-seed file: ``first`` is SAC's
+    (seeds, goals) episode of first success."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from experiments import fetch_report, report
+
+    first = np.asarray(first)
+    args = SimpleNamespace(scale="smoke", sets={}, seeds=first.shape[0], first_seed=first_seed, out=tmp_path,
+                           name=name, command=f"python -m experiments.fetch_goals --first-seed {first_seed}")
+    results = {"SAC": {"first": first, "pz_max": np.ones(first.shape), "r_env": np.zeros((len(first), 2))}}
+    md = report.Report(args, "Fig. 2c: fetch, a test", "claim", setup).write(
+        fetch_report.table_header([2, 4]), fetch_report.table_rows(results, [2, 4]),
+        notes=["found = within the goal's radius", "intervals: bootstrap over seeds"])
+    fetch_report.save_raw(results, md.with_name(md.stem + "_raw.npz"), goals)
+    return md
+
+
+def test_merge_joins_fig2c_tables_from_their_per_seed_files_and_refuses_other_setups(tmp_path):
+    import numpy as np
+
+    from experiments.fetch_report import load_raw
+    from experiments.merge import MergeError, merge
+
+    goals = np.zeros((2, 3))
+    late = _found_table(tmp_path, "late", 2, [[1, 5], [5, 5]], goals)      # found <= 2: 1/2, 0
+    early = _found_table(tmp_path, "early", 0, [[1, 2], [3, 5]], goals)    # 1, 0
+    merged = merge([late, early], tmp_path / "merged.md")
+    row = next(line for line in merged.read_text().splitlines() if line.startswith("| SAC |"))
+    assert row.startswith("| SAC | 0.38 [") and row.endswith("| 4 |"), row      # (1 + 0 + 0.5 + 0) / 4
+    raw, kept = load_raw(tmp_path / "merged_raw.npz", with_goals=True)
+    np.testing.assert_array_equal(raw["SAC"]["first"], [[1, 2], [3, 5], [1, 5], [5, 5]])
+    np.testing.assert_array_equal(kept, goals)
+    assert (tmp_path / "merged.png").stat().st_size > 1000 and (tmp_path / "merged_scatter.png").is_file()
+    with pytest.raises(MergeError, match="seeds from 0 are in both"):
+        merge([early, early], tmp_path / "bad.md")
+    with pytest.raises(MergeError, match="differ in their setup"):
+        merge([early, _found_table(tmp_path, "other", 4, [[1, 1]], goals, setup="fetch, 8 goals")],
+              tmp_path / "bad.md")
+    with pytest.raises(MergeError, match="test goals differ"):
+        merge([early, _found_table(tmp_path, "moved", 4, [[1, 1]], goals + 0.1)], tmp_path / "bad.md")
+    with pytest.raises(MergeError, match="a merged table"):
+        merge([merged, late], tmp_path / "bad.md")
+    with pytest.raises(MergeError, match="merge whole"):
+        merge([early, late], tmp_path / "bad.md", at=[2])

@@ -285,8 +285,9 @@ def test_fig2c_smoke_on_fetch_with_the_released_test_protocol(tmp_path):
     md = fetch_goals.main(["--scale", "smoke", "--groups", "SMM K=4", "--out", str(tmp_path)]).read_text()
     assert "PARTIAL" not in md and "| SMM K=4 |" in md and "the released test protocol" in md
     assert "| SMM K=4 + HA |" in md and "drawn again" in md   # both test policies, from the same agents
-    raw = fetch_goals.load_raw(tmp_path / fetch_goals.RAW)
+    raw, goals = fetch_goals.load_raw(tmp_path / fetch_goals.RAW, with_goals=True)
     assert list(raw) == ["SMM K=4", "SMM K=4 + HA"]
+    assert goals.shape == (fetch_goals.SCALES["smoke"]["goals"], 3)     # so runs made apart merge
     np.testing.assert_array_equal(raw["SMM K=4"]["r_env"], raw["SMM K=4 + HA"]["r_env"])
     first, pz = raw["SMM K=4"]["first"], raw["SMM K=4"]["pz_max"]
     E = fetch_goals.SCALES["smoke"]["episodes"]

@@ -74,6 +74,28 @@ def table_rows(results: dict, marks) -> list:
     return rows
 
 
+def paired_lines(results: dict, pairs, mark: int) -> list[str]:
+    """Markdown lines: for each (A, B) in ``pairs``, A's fraction of goals found within ``mark``
+    episodes minus B's, seed by seed (same seed keys and goals), with its bootstrap interval."""
+    rows = []
+    for a, b in pairs:
+        for m in (a, b):
+            if m not in results:
+                raise ValueError(f"--paired: no method {m!r}; the tables have "
+                                 f"{', '.join(map(repr, results))}")
+        if results[a]["first"].shape != results[b]["first"].shape:
+            raise ValueError(f"--paired {a!r} {b!r}: they ran {results[a]['first'].shape[0]} and "
+                             f"{results[b]['first'].shape[0]} seeds; a paired comparison needs the same "
+                             "seeds")
+        d = (results[a]["first"] <= mark).mean(1) - (results[b]["first"] <= mark).mean(1)
+        mean, lo, hi = stats.bootstrap_ci(d)
+        rows.append([f"{a} − {b}", f"{mean:+.2f} [{lo:+.2f}, {hi:+.2f}]",
+                     f"{(d > 0).sum()} / {(d < 0).sum()} / {(d == 0).sum()} of {len(d)}"])
+    header = ["A − B", f"goals found ≤ {mark} ep, A − B [95% CI]", "seeds A more / fewer / tied"]
+    return ["Paired over seeds (every method ran the same seed keys on the same goals; positive: A found "
+            "more):", "", report.markdown_table(header, rows), ""]
+
+
 def save_raw(results: dict, path, goals=None) -> None:
     """The per-seed arrays of every method, as ``LABEL/first``, ``LABEL/pz_max``, ``LABEL/r_env``, and
     the (goals, 3) test goals, in one .npz."""
@@ -122,10 +144,11 @@ def read_fetch_table(path: Path) -> dict:
             "run": bullets}
 
 
-def merge(paths, out: Path, command: str | None = None) -> Path:
+def merge(paths, out: Path, command: str | None = None, pairs=()) -> Path:
     """Writes ``out`` (.md), its per-seed file and plots from fetch_goals tables of runs with the same
     setup (goals, test, training and overrides) and disjoint seeds of each method, joined in seed
-    order (the experiments give seed i the same key in every run); returns the .md path."""
+    order (the experiments give seed i the same key in every run), with a paired table of ``pairs``
+    of methods; returns the .md path."""
     tables = [read_fetch_table(Path(p)) for p in paths]
     t0 = tables[0]
     for t in tables[1:]:
@@ -154,6 +177,7 @@ def merge(paths, out: Path, command: str | None = None) -> Path:
              f"its seeds' values; seeds per method: {', '.join(map(str, seeds))}.", "",
              t0["claim"], "", t0["setup"], "",
              report.markdown_table(table_header(t0["marks"]), table_rows(results, t0["marks"])), "",
+             *(paired_lines(results, pairs, t0["marks"][-1]) if pairs else []),
              *t0["notes"], *([t0["overrides"]] if t0["overrides"] else [])]
     for i, t in enumerate(tables, 1):
         cells = ", ".join(f"{lab} seeds {t['first_seed']}-{t['first_seed'] + r['first'].shape[0] - 1}"

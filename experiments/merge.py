@@ -123,10 +123,10 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
     given; ``pairs`` of methods get a paired-difference table); returns the .md path. Fig. 2c's
     tables (``experiments.fetch_goals``) merge from their per-seed files (``fetch_report.merge``)."""
     if fetch_report.is_fetch_table(str(paths[0]).partition("::")[0]):
-        if at is not None or pairs or any("::" in str(p) for p in paths):
-            raise MergeError("Fig. 2c tables merge whole: --at, --paired and ::METHOD do not apply")
+        if at is not None or any("::" in str(p) for p in paths):
+            raise MergeError("Fig. 2c tables merge whole: --at and ::METHOD do not apply")
         try:
-            return fetch_report.merge(paths, out, command)
+            return fetch_report.merge(paths, out, command, pairs)
         except ValueError as e:
             raise MergeError(str(e)) from None
     tables = [read_table(p) for p in paths]
@@ -210,7 +210,8 @@ def main(argv=None):
                    help="keep only these settings (hall lengths) of every table")
     p.add_argument("--title", default=None, help="plot title (default: the figure's name and seeds)")
     p.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"),
-                   help="add A's epochs minus B's over the same seeds, per setting (repeatable); the "
+                   help="add A's epochs minus B's over the same seeds, per setting (Fig. 2c: A's share of "
+                        "goals found minus B's) (repeatable); the "
                         "experiments give seed i the same key in every run (jax.random.split is "
                         "partitionable)")
     args = p.parse_args(argv)

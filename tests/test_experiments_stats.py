@@ -118,9 +118,10 @@ def test_merge_joins_fig2c_tables_from_their_per_seed_files_and_refuses_other_se
     goals = np.zeros((2, 3))
     late = _found_table(tmp_path, "late", 2, [[1, 5], [5, 5]], goals)      # found <= 2: 1/2, 0
     early = _found_table(tmp_path, "early", 0, [[1, 2], [3, 5]], goals)    # 1, 0
-    merged = merge([late, early], tmp_path / "merged.md")
+    merged = merge([late, early], tmp_path / "merged.md", pairs=[("SAC", "SAC")])
     row = next(line for line in merged.read_text().splitlines() if line.startswith("| SAC |"))
     assert row.startswith("| SAC | 0.38 [") and row.endswith("| 4 |"), row      # (1 + 0 + 0.5 + 0) / 4
+    assert "| SAC − SAC | +0.00 [+0.00, +0.00] | 0 / 0 / 4 of 4 |" in merged.read_text()
     raw, kept = load_raw(tmp_path / "merged_raw.npz", with_goals=True)
     np.testing.assert_array_equal(raw["SAC"]["first"], [[1, 2], [3, 5], [1, 5], [5, 5]])
     np.testing.assert_array_equal(kept, goals)
@@ -134,5 +135,7 @@ def test_merge_joins_fig2c_tables_from_their_per_seed_files_and_refuses_other_se
         merge([early, _found_table(tmp_path, "moved", 4, [[1, 1]], goals + 0.1)], tmp_path / "bad.md")
     with pytest.raises(MergeError, match="a merged table"):
         merge([merged, late], tmp_path / "bad.md")
+    with pytest.raises(MergeError, match="no method 'SMM'"):
+        merge([early], tmp_path / "bad.md", pairs=[("SMM", "SAC")])
     with pytest.raises(MergeError, match="merge whole"):
         merge([early, late], tmp_path / "bad.md", at=[2])

@@ -116,7 +116,7 @@ def make_adaptation(cfg, args, goal_env):
         train = make_train(ft_cfg, goal_env.with_goal(goal))
         ts = adapt.graft(train.init(key), trained, jnp.zeros_like(trained.z_logits), key)
         ts, m = jax.lax.scan(lambda s, _: train.epoch(s), ts, None, length=train.num_epochs)
-        return {"": (adapt.first_success(m["goal_hits"][:, 0], E), jnp.exp(ts.z_logits).max())}
+        return {"": (adapt.first_success(m["goal_hits"][:, 0], E), jax.nn.softmax(ts.z_logits).max())}
     return adapt_to
 
 

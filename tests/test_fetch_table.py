@@ -139,6 +139,7 @@ def test_fig2c_smoke_experiment(tmp_path):
         assert (tmp_path / png).stat().st_size > 1000
     raw = fetch_goals.load_raw(tmp_path / fetch_goals.RAW)     # per-seed arrays: tables merge from them
     assert list(raw) == ["SMM K=4"] and raw["SMM K=4"]["first"].shape == (1, 3)
+    np.testing.assert_allclose(raw["SMM K=4"]["pz_max"], 0.25, rtol=1e-6)   # p(z) stays uniform: 1/K
     for row in fetch_goals.table_rows(raw, [4]):
         assert "| " + " | ".join(map(str, row[:2])) + " |" in md
 

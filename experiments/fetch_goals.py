@@ -219,8 +219,7 @@ def parse(argv):
 
 def main(argv=None):
     args = parse(argv)
-    epochs = args.epochs
-    base = command_line.with_sets(args, base_config(args.sc, epochs, args.env))
+    base = command_line.with_sets(args, base_config(args.sc, args.epochs, args.env))
     methods = command_line.select_groups(args, methods_of(args.skills))
     goal_env = make_env(goal_config(base))
     goals, rejected = goals_of(goal_env, args.goals, redraw=not args.keep_solved_goals)
@@ -240,7 +239,7 @@ def main(argv=None):
         args, f"Fig. 2c: {args.env}, fraction of goals found vs test episodes",
         "SMM explores the table and finds most goals quickly; SAC, trained on the same p*, fails to find "
         "over 70% of them within 100 episodes.",
-        f"{args.env}, {base.env.kwargs()['episode_length']}-step episodes; training: {epochs} epochs of "
+        f"{args.env}, {base.env.kwargs()['episode_length']}-step episodes; training: {args.epochs} epochs of "
         f"{base.train.steps_per_epoch} "
         f"env steps ({base.train.num_envs} envs, {base.train.updates_per_env_step:g} updates per env step, "
         f"nets {list(base.sac.hidden)}, "

@@ -133,10 +133,9 @@ def read_fetch_table(path: Path) -> dict:
     results, goals = load_raw(raw_path, with_goals=True)
     lines = text.splitlines()
     line = lambda prefix: next((l for l in lines if l.startswith(prefix)), "")
-    first = re.search(r"^- seeds per setting: \d+ \(seeds (\d+)-", text, re.M)
     header = line("| method |")
     bullets = {m[1]: m[2] for m in re.finditer(r"^- (wall time|machine|code|command): (.*)$", text, re.M)}
-    return {"path": path, "results": results, "goals": goals, "first_seed": int(first[1]) if first else 0,
+    return {"path": path, "results": results, "goals": goals, "first_seed": report.first_seed(text),
             "title": lines[0].lstrip("# ").strip(), "claim": line("Paper's claim:"), "setup": line("Setup ("),
             "overrides": line("- config overrides"), "partial": "**PARTIAL" in text,
             "marks": [int(m) for m in re.findall(re.escape(FOUND) + r"(\d+) ep", header)],
@@ -166,10 +165,10 @@ def merge(paths, out: Path, command: str | None = None, pairs=()) -> Path:
             parts_of.setdefault(lab, []).append((t["first_seed"], r, t["path"]))
     results = {}
     for lab, parts in parts_of.items():
-        parts.sort(key=lambda part: part[0])
-        for (a0, a, pa), (b0, _, pb) in zip(parts, parts[1:]):
-            if b0 < a0 + a["first"].shape[0]:
-                raise ValueError(f"{lab!r}: seeds from {b0} are in both {pa} and {pb}; drop one run's")
+        clash = report.seed_order(parts, lambda part: part[1]["first"].shape[0])
+        if clash:
+            (_, _, pa), (b0, _, pb) = clash
+            raise ValueError(f"{lab!r}: seeds from {b0} are in both {pa} and {pb}; drop one run's")
         results[lab] = {k: np.concatenate([part[1][k] for part in parts]) for k in KEYS}
     seeds = sorted({r["first"].shape[0] for r in results.values()})
     lines = [f"# {t0['title']}", "",

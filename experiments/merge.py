@@ -75,8 +75,7 @@ def read_table(source) -> dict:
             raise MergeError(f"{path}: no rows of {', '.join(map(repr, missing))}; its methods are "
                              f"{', '.join(dict.fromkeys(repr(r[0]) for r in rows))}")
         rows = [r for r in rows if r[0] in wanted]
-    first = re.search(r"^- seeds per setting: \d+ \(seeds (\d+)-", text, re.M)   # older tables: from seed 0
-    rows = [(*r, int(first[1]) if first else 0) for r in rows]
+    rows = [(*r, report.first_seed(text)) for r in rows]
     budget = re.search(r"counts as (\d+) epochs", text)
     if kind == "time" and budget is None:
         raise MergeError(f"{path}: no budget note ('counts as N epochs')")
@@ -147,12 +146,11 @@ def merge(paths, out: Path, title: str | None = None, at=None, pairs=(), command
             parts_of.setdefault((label, x), []).append((seed0, per_seed, per_seed_eval, t["path"]))
     results = {}
     for (label, x), parts in parts_of.items():
-        parts.sort(key=lambda part: part[0])
-        for (a0, a, _, pa), (b0, _, _, pb) in zip(parts, parts[1:]):
-            if b0 < a0 + len(a):
-                raise MergeError(f"{label!r} at {first['xname']} {x:g}: seeds {b0}-{a0 + len(a) - 1} are in "
-                                 "both "
-                                 f"{pa} and {pb}; drop it from one run before merging")
+        clash = report.seed_order(parts, lambda part: len(part[1]))
+        if clash:
+            (a0, a, _, pa), (b0, _, _, pb) = clash
+            raise MergeError(f"{label!r} at {first['xname']} {x:g}: seeds {b0}-{a0 + len(a) - 1} are in both "
+                             f"{pa} and {pb}; drop it from one run before merging")
         per_seed = np.concatenate([np.array(part[1]) for part in parts])
         if first["kind"] == "fraction":
             results.setdefault(label, {})[x] = fraction_summary(per_seed, x)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import datetime
 import os
 import platform
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -46,6 +47,23 @@ def machine() -> str:
     kind = getattr(devs[0], "device_kind", devs[0].platform)
     return (f"{platform.node() or 'host'}: {cpu}, {os.cpu_count()} cores; "
             f"jax {jax.__version__} on {len(devs)} x {devs[0].platform} ({kind})")
+
+
+SEEDS_LINE = re.compile(r"^- seeds per setting: \d+ \(seeds (\d+)-", re.M)   # Report.write's line
+
+
+def first_seed(text: str) -> int:
+    """The first seed of a table that ``Report.write`` wrote (older tables, without the range: 0)."""
+    m = SEEDS_LINE.search(text)
+    return int(m[1]) if m else 0
+
+
+def seed_order(parts: list, n_seeds):
+    """Sorts ``parts`` (tuples whose first item is a run's first seed) by that seed, in place, and
+    returns the first two neighbours whose seeds overlap (``n_seeds(part)`` seeds from its first), or
+    None: runs made apart join only when their seeds are disjoint."""
+    parts.sort(key=lambda part: part[0])
+    return next(((a, b) for a, b in zip(parts, parts[1:]) if b[0] < a[0] + n_seeds(a)), None)
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> str:
